@@ -1,0 +1,116 @@
+"""Tests for mjx_walk.bench_peers at tiny sizes (seconds on a CPU; walker2d compile ~20 s)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from mjx_walk import bench_peers
+
+# Planar two-leg toy walker: free-ish root (x, z, pitch) and two hinge legs with sphere feet.
+PLANAR_XML = """
+<mujoco model="planar_toy">
+  <option timestep="0.002"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 0.1"/>
+    <body name="torso" pos="0 0 0.6">
+      <joint name="rootx" type="slide" axis="1 0 0"/>
+      <joint name="rootz" type="slide" axis="0 0 1"/>
+      <joint name="rooty" type="hinge" axis="0 1 0"/>
+      <geom type="capsule" fromto="-0.1 0 0 0.1 0 0" size="0.05"/>
+      <body name="left" pos="0 0.05 0">
+        <joint name="lhip" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.03"/>
+        <geom type="sphere" pos="0 0 -0.45" size="0.05"/>
+      </body>
+      <body name="right" pos="0 -0.05 0">
+        <joint name="rhip" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.03"/>
+        <geom type="sphere" pos="0 0 -0.45" size="0.05"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="lhip" ctrlrange="-1 1" gear="20"/>
+    <motor joint="rhip" ctrlrange="-1 1" gear="20"/>
+  </actuator>
+</mujoco>
+"""
+
+KEYS = {
+    "name",
+    "backend",
+    "batch",
+    "steps",
+    "n_frames",
+    "physics_steps",
+    "physics_steps_per_s",
+    "wall_s",
+    "compile_s",
+    "warmup_s",
+    "nthread",
+    "device",
+    "peak_bytes_in_use",
+    "timestep_s",
+    "sim_time_s",
+    "versions",
+}
+
+
+def _check_common(row: dict, batch: int, steps: int) -> None:
+    assert KEYS <= row.keys()
+    json.dumps(row)  # plain, serialisable
+    assert row["batch"] == batch and row["steps"] == steps
+    assert row["physics_steps"] == batch * steps * row["n_frames"]
+    assert row["wall_s"] > 0 and row["warmup_s"] > 0
+    assert row["physics_steps_per_s"] == pytest.approx(row["physics_steps"] / row["wall_s"])
+    assert row["physics_steps_per_s"] > 0
+    assert row["versions"]["mujoco"]
+    # Every counted physics step advanced simulated time by one timestep.
+    expected_t = steps * row["n_frames"] * row["timestep_s"]
+    assert row["sim_time_s"] == pytest.approx(expected_t, rel=1e-4)
+
+
+def test_rollout_default_threads() -> None:
+    rows = bench_peers.bench_mujoco_rollout(PLANAR_XML, [4, 8], steps=50)
+    assert [r["batch"] for r in rows] == [4, 8]
+    for r, b in zip(rows, [4, 8], strict=True):
+        _check_common(r, b, 50)
+        assert r["name"] == "mujoco_rollout" and r["n_frames"] == 1
+        assert r["nthread"] == os.cpu_count()
+        assert r["compile_s"] is None
+
+
+def test_rollout_single_thread_and_segments(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Force a tiny state buffer so the run is split into chained segments (last one shorter).
+    monkeypatch.setattr(bench_peers, "_ROLLOUT_BUFFER_BYTES", 8 * 4 * 64 * 7)
+    (row,) = bench_peers.bench_mujoco_rollout(PLANAR_XML, [4], steps=45, nthread=1)
+    _check_common(row, 4, 45)
+    assert row["nthread"] == 1
+    assert row["segment_steps"] < 45
+
+
+def test_rollout_brax_walker2d_xml() -> None:
+    (row,) = bench_peers.bench_mujoco_rollout(bench_peers.brax_walker2d_xml(), [4], steps=20)
+    _check_common(row, 4, 20)
+
+
+def test_brax_walker2d_counts_frame_skip() -> None:
+    batch, steps = 4, 5
+    (row,) = bench_peers.bench_brax_walker2d([batch], steps)
+    _check_common(row, batch, steps)
+    assert row["name"] == "brax_walker2d"
+    assert row["n_frames"] == 4  # brax 0.14.2 walker2d default frame skip
+    assert row["physics_steps"] == batch * steps * 4
+    assert row["env_steps_per_s"] * 4 == pytest.approx(row["physics_steps_per_s"])
+    assert row["compile_s"] > 0
+    assert row["peak_bytes_in_use"] is None or row["peak_bytes_in_use"] > 0
+
+
+def test_cli_prints_json_lines(capsys: pytest.CaptureFixture[str]) -> None:
+    assert bench_peers.main(["--which", "rollout", "--batch", "4,8", "--steps", "10"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    rows = [json.loads(line) for line in lines]
+    assert [r["batch"] for r in rows] == [4, 8]
