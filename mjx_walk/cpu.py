@@ -1,0 +1,90 @@
+"""The plain-MuJoCo CPU runner (``mujoco.mj_step``): the same controller, scenarios and metrics
+as the MJX rollout, with no JAX at run time."""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from mjx_walk import episode, metrics
+from mjx_walk import model as robot
+from mjx_walk.scenario import Scenario
+
+ACT_QVEL = np.array([3, 4, 5, 6, 7, 8])
+
+
+class Trace(NamedTuple):
+    """Time series of one CPU episode (every control step), for plots and snapshots."""
+
+    t: np.ndarray
+    com: np.ndarray  # (T, 2)
+    v_fw: np.ndarray
+    xpos: np.ndarray  # (T, nbody, 3) body origins
+    geom: np.ndarray  # (T, 4, 3) heel/toe sphere centres
+    stance: np.ndarray
+    ctrl: np.ndarray
+
+
+class Runner:
+    """Holds one compiled model and data; :meth:`run` plays one scenario."""
+
+    def __init__(self, spec: robot.RobotSpec | None = None):
+        self.spec = spec or robot.RobotSpec()
+        self.m = robot.load_model(spec)
+        self.d = mujoco.MjData(self.m)
+        self.mc = robot.model_consts(self.m, self.spec)
+
+    def run(self, params: dict, scn: Scenario, duration: float, *, trace: bool = False,
+            render_fn=None):
+        """Play ``scn`` for ``duration`` seconds. Returns (summary dict, Acc, Trace | None)."""
+        m, d, mc = self.m, self.d, self.mc
+        p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+        scn = Scenario(*[np.asarray(x) for x in scn])
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:] = episode.initial_state(scn, self.spec)
+        mujoco.mj_forward(m, d)
+        cs, acc = episode.start(np, p, mc, d, scn, duration)
+        dt = m.opt.timestep * episode.CTRL_SUBSTEPS
+        n = int(round(duration / dt))
+        rec = [] if trace else None
+        t0 = time.perf_counter()
+        for i in range(n):
+            obs, ctrl, cs, info = episode.act(np, p, mc, cs, d, scn, dt)
+            d.ctrl[:] = ctrl
+            d.xfrc_applied[:] = episode.external_forces(np, mc, scn, d.time)
+            for _ in range(episode.CTRL_SUBSTEPS):
+                mujoco.mj_step(m, d)
+            if not np.all(np.isfinite(d.qpos)):
+                d.qpos[:] = np.nan  # the episode is marked fallen at the next observation
+            t = (i + 1) * dt
+            obs_after = obs
+            acc = episode.record(np, acc, obs_after, ctrl, info, scn, t, dt, d.qvel[ACT_QVEL])
+            if rec is not None:
+                from mjx_walk.descriptors import forward_speed
+                rec.append((t, obs.com.copy(), float(forward_speed(np, obs, scn.slope)),
+                            d.xpos.copy(), d.geom_xpos[mc.foot_geom_ids.reshape(-1)].copy(),
+                            int(cs.stance), ctrl.copy()))
+                if render_fn is not None:
+                    render_fn(m, d, i)
+            if bool(acc.fell):
+                break
+        wall = time.perf_counter() - t0
+        summary = episode.summarize(np, acc, scn, mc)
+        summary["wall_s"] = wall
+        tr = None
+        if rec:
+            cols = list(zip(*rec, strict=True))
+            tr = Trace(*[np.asarray(c) for c in cols])
+        return summary, acc, tr
+
+
+def replay_json(runner: Runner, params: dict, scn: Scenario, duration: float, *,
+                policy: str, controller: str = "descriptive", trace: bool = False):
+    """Run one scenario and build the interface.md ``replay`` JSON object."""
+    summary, acc, tr = runner.run(params, scn, duration, trace=trace)
+    out = metrics.to_json(summary, acc, scn, duration=duration, backend="cpu",
+                          controller=controller, policy=policy, wall_s=summary["wall_s"])
+    return out, tr

@@ -1,0 +1,113 @@
+"""Descriptors: the projection P from the full state to the IP description, for both backends.
+
+Every function takes the array namespace ``xp`` (numpy or jax.numpy) and reads only fields that
+``mujoco.MjData`` and ``mujoco.mjx.Data`` share (``qpos, qvel, xpos, xipos, cvel, subtree_com,
+geom_xpos``), so the same code runs on CPU and in MJX. After ``mj_step``/``mjx.step`` the derived
+fields (positions, ``cvel``) belong to the state at the start of that step: both runners read
+them the same way, so they see the same (one physics step old) kinematics.
+
+Slope frame: the floor is z = 0 and x runs along it; "up" for the pendulum is minus gravity,
+``u = (sin sigma, cos sigma)`` in (x, z), forward along gravity's horizontal ``f = (cos, -sin)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+from mjx_walk import model as robot
+
+CONTACT_EPS = 0.004  # m: a heel/toe sphere this close to the floor counts as touching
+
+
+class Obs(NamedTuple):
+    """What the controller and the metrics see of one environment at one instant (SI units)."""
+
+    com: Any  # (2,) CoM (x along ground, z above ground)
+    com_vel: Any  # (2,)
+    hip: Any  # (2,) hip (torso origin) position
+    pitch: Any  # torso pitch about +y, rad (+ = lean forward), in the ground frame
+    pitch_vel: Any
+    q: Any  # (2, 3) [leg][hip, knee, ankle] joint angles
+    qd: Any  # (2, 3)
+    ankle: Any  # (2, 2) ankle positions [leg][x, z]
+    contact: Any  # (2,) bool: the foot touches the floor
+    knee_z: Any  # (2,) knee heights
+    head_z: Any  # top of the trunk capsule height
+
+
+def observe(xp, mc: robot.ModelConsts, d) -> Obs:
+    """Read an :class:`Obs` from ``mujoco.MjData`` or ``mjx.Data`` (single environment)."""
+    root = mc.torso_body_id
+    c = d.subtree_com[root]
+    m = xp.asarray(mc.body_mass)
+    ang = d.cvel[:, 0:3]
+    lin = d.cvel[:, 3:6]
+    # Linear velocity of each body CoM = lin (at the tree's CoM) + ang x (xipos - c).
+    v = lin + xp.cross(ang, d.xipos - c[None, :])
+    com_vel = (m[:, None] * v).sum(axis=0) / mc.total_mass
+    qpos, qvel = d.qpos, d.qvel
+    q = xp.stack([qpos[xp.asarray(robot.Q_LEG[0])], qpos[xp.asarray(robot.Q_LEG[1])]])
+    qd = xp.stack([qvel[xp.asarray(robot.Q_LEG[0])], qvel[xp.asarray(robot.Q_LEG[1])]])
+    gz = d.geom_xpos[xp.asarray(mc.foot_geom_ids.reshape(-1)), 2].reshape(2, 2)
+    contact = (gz - mc.contact_radius).min(axis=1) < CONTACT_EPS
+    ank = d.xpos[xp.asarray(mc.foot_body_ids)]
+    knee = d.xpos[xp.asarray(mc.shank_body_ids)]
+    hip = d.xpos[root]
+    pitch = qpos[robot.Q_PITCH]
+    head_z = hip[2] + 0.43 * xp.cos(pitch)
+    return Obs(
+        com=xp.stack([c[0], c[2]]),
+        com_vel=xp.stack([com_vel[0], com_vel[2]]),
+        hip=xp.stack([hip[0], hip[2]]),
+        pitch=pitch,
+        pitch_vel=qvel[robot.Q_PITCH],
+        q=q,
+        qd=qd,
+        ankle=xp.stack([ank[:, 0], ank[:, 2]], axis=-1),
+        contact=contact,
+        knee_z=knee[:, 2],
+        head_z=head_z,
+    )
+
+
+def gravity_frame(xp, vec_x, vec_z, slope):
+    """Components (forward, up) of a ground-frame (x, z) vector in the gravity frame."""
+    s, c = xp.sin(slope), xp.cos(slope)
+    return vec_x * c - vec_z * s, vec_x * s + vec_z * c
+
+
+def ip_state(xp, obs: Obs, foot_x, slope):
+    """IP leg angle theta (rad, + = CoM ahead of the foot), rate (rad/s) and length (m).
+
+    The stance foot point is the ankle's projection on the floor, ``(foot_x, 0)``.
+    """
+    rf, ru = gravity_frame(xp, obs.com[0] - foot_x, obs.com[1], slope)
+    vf, vu = gravity_frame(xp, obs.com_vel[0], obs.com_vel[1], slope)
+    l2 = rf * rf + ru * ru
+    theta = xp.arctan2(rf, ru)
+    theta_dot = (ru * vf - rf * vu) / l2
+    return theta, theta_dot, xp.sqrt(l2)
+
+
+def orbital(xp, theta, theta_dot, leg, g: float = 9.81):
+    """Orbital parameters of the current stance, per unit mass: energy E (J/kg) and angular
+    momentum about the stance foot L (m^2/s). Between stance changes (no ankle torque) the point
+    -mass pendulum conserves E; a stance change switches orbits."""
+    energy = 0.5 * leg * leg * theta_dot * theta_dot + g * leg * xp.cos(theta)
+    momentum = leg * leg * theta_dot
+    return energy, momentum
+
+
+def forward_speed(xp, obs: Obs, slope):
+    """CoM speed along the gravity-frame forward direction, m/s."""
+    vf, _ = gravity_frame(xp, obs.com_vel[0], obs.com_vel[1], slope)
+    return vf
+
+
+def fallen(xp, obs: Obs, slope):
+    """True if the robot fell: torso low, pitched over, a knee or the trunk near the floor, or a
+    non-finite state."""
+    bad = ~(xp.isfinite(obs.com).all() & xp.isfinite(obs.com_vel).all() & xp.isfinite(obs.q).all())
+    low = (obs.hip[1] < 0.45) | (obs.knee_z.min() < 0.08) | (obs.head_z < 0.6)
+    pitched = xp.abs(obs.pitch) > 1.0
+    return bad | low | pitched

@@ -1,0 +1,91 @@
+"""What one episode is, independent of the simulator: initial state, external forces, and the
+per-control-step bookkeeping. The MJX rollout and the CPU runner both call these functions, so a
+scenario means exactly the same thing on either backend."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjx_walk import controller, descriptors, metrics
+from mjx_walk import model as robot
+from mjx_walk.scenario import Scenario, extra_gravity_force
+
+CTRL_SUBSTEPS = 2  # physics steps per control step: 2 ms physics, 4 ms (250 Hz) control
+INIT_NOISE = 0.01  # rad / rad/s: per-seed initial-state noise (seed 0 has none)
+LEAN0 = 0.03  # rad: standing start leans the straight legs forward about the ankles
+
+
+def initial_state(scn: Scenario, spec: robot.RobotSpec = robot.RobotSpec()):
+    """Initial (qpos, qvel) as numpy arrays for one scenario.
+
+    ``rest``: standing still on both flat feet, legs straight and tilted LEAN0 forward.
+    ``walking``: the same pose moving at the commanded speed, pivoting about the feet (the torso
+    translates; hips and ankles rotate so the feet stay on the floor).
+    """
+    qpos = np.zeros(9)
+    qvel = np.zeros(9)
+    lean = LEAN0
+    qpos[robot.Q_Z] = spec.leg_length * np.cos(lean) - spec.leg_length + 0.001
+    for hip, knee, ankle in robot.Q_LEG:
+        qpos[hip] = -lean
+        qpos[ankle] = lean
+    if bool(scn.walking):
+        v = float(scn.speed)
+        w = v / spec.leg_length
+        qvel[robot.Q_X] = v
+        for hip, knee, ankle in robot.Q_LEG:
+            qvel[hip] = -w
+            qvel[ankle] = w
+    seed = int(scn.seed)
+    if seed:
+        rng = np.random.default_rng(seed)
+        qpos[3:] += INIT_NOISE * rng.standard_normal(6)
+        qvel[:] += INIT_NOISE * rng.standard_normal(9) * np.r_[5.0, 0.0, 1.0, np.ones(6)]
+    return qpos, qvel
+
+
+def external_forces(xp, mc: robot.ModelConsts, scn: Scenario, t):
+    """(nbody, 6) ``xfrc_applied``: slope gravity on every body plus the push on the torso.
+
+    The push is horizontal (perpendicular to gravity), forward positive, active in
+    ``[push_start, push_start + push_duration)``.
+    """
+    f = extra_gravity_force(xp, xp.asarray(mc.body_mass), scn.slope)
+    on = (t >= scn.push_start) & (t < scn.push_start + scn.push_duration)
+    fp = xp.where(on, scn.push_force, 0.0)
+    push = xp.stack([fp * xp.cos(scn.slope), 0.0 * fp, -fp * xp.sin(scn.slope)])
+    sel = (xp.arange(f.shape[0]) == mc.torso_body_id)[:, None]
+    f = f + xp.where(sel, push[None, :], 0.0)
+    return xp.concatenate([f, xp.zeros_like(f)], axis=1)
+
+
+def start(xp, p: dict, mc: robot.ModelConsts, d, scn: Scenario, duration: float):
+    """Controller state and metric accumulators at t = 0 (``d`` after forward kinematics)."""
+    obs = descriptors.observe(xp, mc, d)
+    cs = controller.initial_state(xp, p, scn.speed, scn.slope, mc.leg_length,
+                                  mc.total_mass, obs.ankle[0, 0])
+    acc = metrics.init(xp, obs.com[0], duration)
+    return cs, acc
+
+
+def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float):
+    """Observe and run the controller: (obs, ctrl, cs_next, info)."""
+    obs = descriptors.observe(xp, mc, d)
+    ctrl, cs, info = controller.step(xp, p, cs, obs, scn.speed, scn.slope, dt, mc.total_mass)
+    return obs, ctrl, cs, info
+
+
+def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, qd_act):
+    """Update the metric accumulators after one control period ending at ``t``."""
+    return metrics.update(
+        xp, acc, t=t, dt=dt, com_x=obs.com[0],
+        v_fw=descriptors.forward_speed(xp, obs, scn.slope),
+        fell_now=descriptors.fallen(xp, obs, scn.slope), touchdown=info.touchdown,
+        foothold=info.foothold, ctrl=ctrl, qd_act=qd_act, stance_knee=info.stance_knee,
+        flight=info.flight, push_start=xp.where(scn.push_force != 0.0, scn.push_start, 1e9),
+    )
+
+
+def summarize(xp, acc, scn: Scenario, mc: robot.ModelConsts) -> dict:
+    return metrics.summarize(xp, acc, speed_cmd=scn.speed, push_start=scn.push_start,
+                             push_force=scn.push_force, total_mass=mc.total_mass)

@@ -1,0 +1,177 @@
+"""Episode metrics, accumulated step by step and reduced at the end, for both runners.
+
+:func:`init`, :func:`update` and :func:`summarize` take the array namespace ``xp`` so that the MJX
+rollout reduces on device and the CPU runner computes exactly the same numbers. Step ``i`` runs
+from touchdown ``i-1`` (the episode start for ``i = 0``) to touchdown ``i``; its speed is the mean
+forward CoM speed (CoM displacement along the floor over its duration).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+MAX_STEPS = 160  # touchdowns recorded per episode (60 s at 0.4 s a step needs 150)
+SPEED_TOL = 0.10  # within 10 % of the command
+MEAN_WINDOW_S = 5.0
+PEAK_WINDOW_S = 3.0  # push: peak speed looked for in this window after the push starts
+G = 9.81
+
+
+class Acc(NamedTuple):
+    """Running accumulators of one episode."""
+
+    t: Any
+    fell: Any
+    fall_time: Any
+    n_td: Any  # int
+    td_time: Any  # (MAX_STEPS,)
+    td_foot: Any  # (MAX_STEPS,)
+    td_com: Any  # (MAX_STEPS,)
+    com_x0: Any
+    com_x: Any
+    com_mark: Any  # CoM x when the last-5-s window opened
+    t_mark: Any
+    window: Any  # s: length of the mean-speed window
+    work: Any  # J of positive joint work
+    knee_sum: Any
+    knee_n: Any
+    peak_speed: Any
+    flight_time: Any
+
+
+def init(xp, com_x0, duration: float) -> Acc:
+    z = 0.0 * com_x0
+    return Acc(
+        t=z, fell=xp.asarray(False), fall_time=z - 1.0, n_td=xp.asarray(0),
+        td_time=xp.zeros(MAX_STEPS) + z, td_foot=xp.zeros(MAX_STEPS) + z,
+        td_com=xp.zeros(MAX_STEPS) + z, com_x0=com_x0 + z, com_x=com_x0 + z,
+        com_mark=com_x0 + z, t_mark=z + max(duration - MEAN_WINDOW_S, 0.0),
+        window=z + min(duration, MEAN_WINDOW_S), work=z,
+        knee_sum=z, knee_n=z, peak_speed=z, flight_time=z,
+    )
+
+
+def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, ctrl, qd_act,
+           stance_knee, flight, push_start) -> Acc:
+    """Accumulate one control period ``dt`` ending at time ``t`` (frozen once fallen)."""
+    alive = ~acc.fell
+    fell = acc.fell | fell_now
+    fall_time = xp.where(alive & fell_now, t, acc.fall_time)
+    live = alive & ~fell_now
+    td = live & touchdown & (acc.n_td < MAX_STEPS)
+    idx = xp.minimum(acc.n_td, MAX_STEPS - 1)
+    hit = (xp.arange(MAX_STEPS) == idx) & td
+    td_time = xp.where(hit, t, acc.td_time)
+    td_foot = xp.where(hit, foothold, acc.td_foot)
+    td_com = xp.where(hit, com_x, acc.td_com)
+    power = xp.maximum(ctrl * qd_act, 0.0).sum()
+    in_mark = (t >= acc.t_mark) & (t - dt < acc.t_mark)
+    in_peak = (t >= push_start) & (t <= push_start + PEAK_WINDOW_S)
+    return Acc(
+        t=xp.where(live, t, acc.t), fell=fell, fall_time=fall_time,
+        n_td=acc.n_td + td.astype(acc.n_td.dtype) if hasattr(td, "astype") else acc.n_td + int(td),
+        td_time=td_time, td_foot=td_foot, td_com=td_com, com_x0=acc.com_x0,
+        com_x=xp.where(live, com_x, acc.com_x),
+        com_mark=xp.where(in_mark, xp.where(live, com_x, acc.com_x), acc.com_mark),
+        t_mark=acc.t_mark,
+        window=acc.window,
+        work=acc.work + xp.where(live, power * dt, 0.0),
+        knee_sum=acc.knee_sum + xp.where(live, stance_knee, 0.0),
+        knee_n=acc.knee_n + xp.where(live, 1.0, 0.0),
+        peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, v_fw), acc.peak_speed),
+        flight_time=acc.flight_time + xp.where(live & flight, dt, 0.0),
+    )
+
+
+def _first_run_of_three(xp, ok, start):
+    """First index i >= start with ok[i], ok[i+1], ok[i+2]; -1 if none."""
+    n = ok.shape[-1]
+    ok3 = ok[..., : n - 2] & ok[..., 1 : n - 1] & ok[..., 2:]
+    idx = xp.arange(n - 2)
+    cand = ok3 & (idx >= start)
+    return xp.where(cand.any(-1), xp.argmax(cand, axis=-1), -1)
+
+
+def step_speeds(xp, acc: Acc):
+    """(MAX_STEPS,) speeds of each step and their validity mask."""
+    valid = xp.arange(MAX_STEPS) < acc.n_td
+    prev_t = xp.concatenate([xp.zeros(1) + 0.0 * acc.t, acc.td_time[:-1]])
+    prev_x = xp.concatenate([acc.com_x0[None] + xp.zeros(1), acc.td_com[:-1]])
+    dt = xp.maximum(acc.td_time - prev_t, 1e-6)
+    return xp.where(valid, (acc.td_com - prev_x) / dt, 0.0), valid
+
+
+def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: float) -> dict:
+    """Reduce accumulators to the scalar metrics of interface.md (``replay`` JSON keys)."""
+    v, valid = step_speeds(xp, acc)
+    ok = valid & (xp.abs(v - speed_cmd) <= SPEED_TOL * xp.maximum(speed_cmd, 1e-6))
+    steps_to_speed = _first_run_of_three(xp, ok, 0)
+    push_step = xp.argmax((acc.td_time > push_start) | ~valid)
+    rec = _first_run_of_three(xp, ok, push_step)
+    recovery_steps = xp.where(rec >= 0, rec - push_step, -1)
+    # The window is the last MEAN_WINDOW_S of the scenario; a robot that fell before it opened
+    # stands still in it (its CoM is frozen at the fall).
+    mark = xp.where(acc.fell & (acc.fall_time < acc.t_mark), acc.com_x, acc.com_mark)
+    mean_speed = (acc.com_x - mark) / acc.window
+    dist = xp.maximum(acc.com_x - acc.com_x0, 1e-3)
+    return {
+        "fell": acc.fell,
+        "fall_time_s": acc.fall_time,
+        "steps": acc.n_td,
+        "mean_speed": mean_speed,
+        "steps_to_speed": steps_to_speed,
+        "recovery_steps": xp.where(push_force != 0.0, recovery_steps, -1),
+        "peak_speed": acc.peak_speed,
+        "cost_of_transport": acc.work / (total_mass * G * dist),
+        "mean_stance_knee_deg": xp.rad2deg(acc.knee_sum / xp.maximum(acc.knee_n, 1.0)),
+        "distance": acc.com_x - acc.com_x0,
+        "flight_time_s": acc.flight_time,
+        "sim_s": acc.t,
+    }
+
+
+def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backend: str,
+            controller: str, policy: str, wall_s: float, lists: bool = True) -> dict:
+    """The ``replay`` JSON object from a (numpy) summary of one episode."""
+    s = {k: np.asarray(v).item() for k, v in summary.items()}
+    f = float(np.asarray(scenario.push_force))
+    push = None
+    if f != 0.0:
+        push = {
+            "force_n": f,
+            "duration_s": float(np.asarray(scenario.push_duration)),
+            "start_s": float(np.asarray(scenario.push_start)),
+            "peak_speed": s["peak_speed"],
+            "recovery_steps": None if s["recovery_steps"] < 0 else int(s["recovery_steps"]),
+        }
+    out = {
+        "speed_cmd": float(np.asarray(scenario.speed)),
+        "slope_deg": float(np.rad2deg(np.asarray(scenario.slope))),
+        "duration_s": float(duration),
+        "backend": backend,
+        "controller": controller,
+        "policy": policy,
+        "start": "walking" if bool(np.asarray(scenario.walking)) else "rest",
+        "seed": int(np.asarray(scenario.seed)),
+        "fell": bool(s["fell"]),
+        "fall_time_s": float(s["fall_time_s"]) if s["fell"] else None,
+        "steps": int(s["steps"]),
+        "mean_speed": float(s["mean_speed"]),
+        "steps_to_speed": None if s["steps_to_speed"] < 0 else int(s["steps_to_speed"]),
+        "push": push,
+        "cost_of_transport": float(s["cost_of_transport"]),
+        "mean_stance_knee_deg": float(s["mean_stance_knee_deg"]),
+        "distance_m": float(s["distance"]),
+        "flight_time_s": float(s["flight_time_s"]),
+        "sim_s": float(s["sim_s"]),
+        "wall_s": float(wall_s),
+    }
+    if lists and acc is not None:
+        n = int(np.asarray(acc.n_td))
+        v, _ = step_speeds(np, Acc(*[np.asarray(a) for a in acc]))
+        out["touchdown_times_s"] = [float(x) for x in np.asarray(acc.td_time)[:n]]
+        out["footholds_x"] = [float(x) for x in np.asarray(acc.td_foot)[:n]]
+        out["step_speeds"] = [float(x) for x in v[:n]]
+    return out
