@@ -54,14 +54,12 @@ class Runner:
         for i in range(n):
             obs, ctrl, cs, info = episode.act(np, p, mc, cs, d, scn, dt)
             d.ctrl[:] = ctrl
-            d.xfrc_applied[:] = episode.external_forces(np, mc, scn, d.time)
+            d.xfrc_applied[:] = episode.external_forces(np, mc, scn, i * dt)
             for _ in range(episode.CTRL_SUBSTEPS):
                 mujoco.mj_step(m, d)
-            if not np.all(np.isfinite(d.qpos)):
-                d.qpos[:] = np.nan  # the episode is marked fallen at the next observation
-            t = (i + 1) * dt
-            obs_after = obs
-            acc = episode.record(np, acc, obs_after, ctrl, info, scn, t, dt, d.qvel[ACT_QVEL])
+            finite = bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+            acc = episode.record(np, acc, obs, ctrl, info, scn, (i + 1) * dt, dt,
+                                 d.qvel[ACT_QVEL], diverged=not finite)
             if rec is not None:
                 from mjx_walk.descriptors import forward_speed
                 rec.append((t, obs.com.copy(), float(forward_speed(np, obs, scn.slope)),

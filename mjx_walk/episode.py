@@ -24,10 +24,14 @@ def initial_state(scn: Scenario, spec: robot.RobotSpec = robot.RobotSpec()):
     """
     qpos = np.zeros(9)
     qvel = np.zeros(9)
-    lean = LEAN0
+    # Upright with respect to gravity: on a slope the torso pitches by the slope and the straight
+    # legs lean LEAN0 beyond it, so the CoM starts just ahead of the feet in the gravity frame.
+    slope = float(scn.slope)
+    lean = LEAN0 + slope
     qpos[robot.Q_Z] = spec.leg_length * np.cos(lean) - spec.leg_length + 0.001
+    qpos[robot.Q_PITCH] = slope
     for hip, knee, ankle in robot.Q_LEG:
-        qpos[hip] = -lean
+        qpos[hip] = slope - lean
         qpos[ankle] = lean
     if bool(scn.walking):
         v = float(scn.speed)
@@ -75,12 +79,14 @@ def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float):
     return obs, ctrl, cs, info
 
 
-def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, qd_act):
-    """Update the metric accumulators after one control period ending at ``t``."""
+def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, qd_act,
+           diverged=False):
+    """Update the metric accumulators after one control period ending at ``t``; ``diverged``
+    marks a physics step that produced a non-finite state (counted as a fall)."""
     return metrics.update(
         xp, acc, t=t, dt=dt, com_x=obs.com[0],
         v_fw=descriptors.forward_speed(xp, obs, scn.slope),
-        fell_now=descriptors.fallen(xp, obs, scn.slope), touchdown=info.touchdown,
+        fell_now=descriptors.fallen(xp, obs, scn.slope) | diverged, touchdown=info.touchdown,
         foothold=info.foothold, ctrl=ctrl, qd_act=qd_act, stance_knee=info.stance_knee,
         flight=info.flight, push_start=xp.where(scn.push_force != 0.0, scn.push_start, 1e9),
     )

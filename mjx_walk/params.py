@@ -79,7 +79,7 @@ SPEC: dict[str, Entry] = {
     "knee_pd": Entry((600.0, 20.0), (50.0, 1.0), (2000.0, 150.0), doc="stance knee"),
     "swing_knee_pd": Entry((200.0, 10.0), (20.0, 1.0), (1000.0, 80.0), doc="swing knee"),
     "ankle_pd": Entry((60.0, 3.0), (5.0, 0.2), (300.0, 30.0), doc="swing ankle"),
-    "foot_flat_kp": Entry(200.0, 0.0, 1000.0, doc="stance foot rolled onto its heel: N m/rad"),
+    "foot_flat_kp": Entry(0.0, 0.0, 1000.0, doc="stance foot rolled onto its heel: N m/rad"),
     "st_ankle_damp": Entry(5.0, 0.0, 60.0, doc="stance ankle damping, N m s/rad"),
     "min_swing": Entry(0.15, 0.05, 0.4, doc="earliest touchdown after the last one, s"),
 }

@@ -1,0 +1,114 @@
+"""The batched MJX rollout: the descriptive controller in a pure, jittable ``lax.scan``, vmapped
+over policy parameters x scenarios, reduced to per-episode metrics on device.
+
+* Pushes and the slope act through ``xfrc_applied`` (:func:`mjx_walk.episode.external_forces`),
+  so each environment of one batch has its own slope and push with no recompilation.
+* A fallen environment is frozen (its state stops changing); a step that produces a non-finite
+  state is discarded and the environment marked fallen, so a diverged environment never
+  contaminates the others (vmapped environments share no arithmetic).
+* The controller and metric code are the same functions the CPU runner calls, under jax.numpy.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from mjx_walk import episode
+from mjx_walk import model as robot
+from mjx_walk.scenario import Scenario
+
+
+class Sim:
+    """The compiled robot on device: mjx.Model, index tables, initial states."""
+
+    def __init__(self, spec: robot.RobotSpec | None = None):
+        self.spec = spec or robot.RobotSpec()
+        self.m = robot.load_model(spec)
+        self.mx = mjx.put_model(self.m)
+        self.mc = robot.model_consts(self.m, self.spec)
+
+    def initial_states(self, scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 9) qpos and qvel for a scenario batch (computed on the host, as on CPU)."""
+        n = np.asarray(scn.speed).shape[0]
+        qs = [episode.initial_state(Scenario(*[np.asarray(x)[i] for x in scn]), self.spec)
+              for i in range(n)]
+        return np.stack([q for q, _ in qs]), np.stack([v for _, v in qs])
+
+
+def _select(pred, a, b):
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
+    """``f(params, scn, qpos0, qvel0) -> (summary, acc[, log])`` for ONE environment (vmap it).
+
+    ``log_every > 0`` also returns the CoM x and forward speed every ``log_every`` control steps.
+    """
+    mx, mc = sim.mx, sim.mc
+    dt = float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS
+    n = int(round(duration / dt))
+
+    def run(p, scn, qpos0, qvel0):
+        d = mjx.make_data(mx).replace(qpos=qpos0, qvel=qvel0)
+        d = mjx.forward(mx, d)
+        cs, acc = episode.start(jnp, p, mc, d, scn, duration)
+
+        def body(carry, i):
+            d, cs, acc = carry
+            t_now = i * dt
+            obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt)
+            d2 = d.replace(ctrl=ctrl, xfrc_applied=episode.external_forces(jnp, mc, scn, t_now))
+            for _ in range(episode.CTRL_SUBSTEPS):
+                d2 = mjx.step(mx, d2)
+            finite = jnp.isfinite(d2.qpos).all() & jnp.isfinite(d2.qvel).all()
+            acc2 = episode.record(jnp, acc, obs, ctrl, info, scn, t_now + dt, dt,
+                                  d2.qvel[3:9], diverged=~finite)
+            keep = acc2.fell
+            d_next = _select(keep, d, d2)
+            cs_next = _select(keep, cs, cs2)
+            out = (obs.com[0], obs.com_vel[0]) if log_every else None
+            return (d_next, cs_next, acc2), out
+
+        (d, cs, acc), logs = jax.lax.scan(body, (d, cs, acc), jnp.arange(n))
+        summary = episode.summarize(jnp, acc, scn, mc)
+        if log_every:
+            return summary, acc, jax.tree_util.tree_map(lambda x: x[::log_every], logs)
+        return summary, acc
+
+    return run
+
+
+def make_batch_rollout(sim: Sim, duration: float) -> Callable:
+    """Jitted ``f(params_P, scn_S, qpos_S, qvel_S) -> summary`` with (P, S) leading axes.
+
+    ``params_P``: parameter dict whose arrays have a leading population axis P;
+    ``scn_S`` (:class:`Scenario` of arrays) and initial states have a leading scenario axis S.
+    """
+    f = episode_fn(sim, duration)
+    over_scn = jax.vmap(lambda p, s, q, v: f(p, s, q, v)[0], in_axes=(None, 0, 0, 0))
+    over_pop = jax.vmap(over_scn, in_axes=(0, None, None, None))
+    return jax.jit(over_pop)
+
+
+@functools.lru_cache(maxsize=4)
+def _cached(duration: float):
+    sim = Sim()
+    return sim, make_batch_rollout(sim, duration)
+
+
+def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None = None,
+             fn: Callable | None = None) -> dict:
+    """Evaluate a population of parameter sets on a scenario batch; numpy (P, S) metrics."""
+    if sim is None or fn is None:
+        sim, fn = _cached(float(duration))
+    q, v = sim.initial_states(scn)
+    scn_j = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])
+    p_j = {k: jnp.asarray(np.asarray(a), dtype=jnp.float32) for k, a in params_P.items()}
+    out = fn(p_j, scn_j, jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
+    return jax.tree_util.tree_map(np.asarray, out)
