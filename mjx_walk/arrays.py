@@ -27,3 +27,17 @@ def namespace(*arrays: Any) -> ModuleType:
 
         return jnp
     return np
+
+
+def cond(xp: ModuleType, pred: Any, true_fn, false_fn):
+    """``true_fn()`` where ``pred`` else ``false_fn()``, elementwise over the returned pytrees.
+
+    Under numpy with a scalar predicate only the chosen branch runs (the CPU runner's hot path);
+    under JAX both run and are selected with ``where`` (vmap turns any cond into a select anyway).
+    """
+    if xp is np and np.ndim(pred) == 0:
+        return true_fn() if bool(pred) else false_fn()
+    a, b = true_fn(), false_fn()
+    if isinstance(a, tuple):
+        return tuple(xp.where(pred, x, y) for x, y in zip(a, b, strict=True))
+    return xp.where(pred, a, b)

@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
+from mjx_walk.arrays import cond
 from mjx_walk.params import features
 
 G = 9.81
@@ -79,17 +80,20 @@ def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
     that brings the next mid-stance speed to omega* (one-step deadbeat where viable), then blend by
     ``fp_gain``. Table mode: the learned IP policy of :mod:`mjx_walk.ip_policy`.
     """
-    theta_star, omega_star, push_star = nominal(xp, p, v_des, slope, leg, mass)
-    offs = xp.linspace(-SEARCH_HALF_WIDTH, SEARCH_HALF_WIDTH, N_CANDIDATES)
-    cand = theta_star[..., None] + offs
-    w_next, viable = ip.step_map(omega_k[..., None], cand, push_star[..., None], g=G,
-                                 leg=leg[..., None], mass=mass)
-    cost = xp.abs(w_next - omega_star[..., None]) + 10.0 * (1.0 - viable)
-    best = xp.take_along_axis(cand, xp.argmin(cost, axis=-1)[..., None], axis=-1)[..., 0]
-    theta_a = theta_star + p["fp_gain"] * (best - theta_star)
-    theta_t, push_t = ip_policy.evaluate(p["ip_theta_table"], p["ip_push_table"], omega_k, v_des)
-    use_table = p["ip_mode"] > 0.5
-    return xp.where(use_table, theta_t, theta_a), xp.where(use_table, push_t, push_star)
+    def analytic():
+        theta_star, omega_star, push_star = nominal(xp, p, v_des, slope, leg, mass)
+        offs = xp.linspace(-SEARCH_HALF_WIDTH, SEARCH_HALF_WIDTH, N_CANDIDATES)
+        cand = theta_star[..., None] + offs
+        w_next, viable = ip.step_map(omega_k[..., None], cand, push_star[..., None], g=G,
+                                     leg=leg[..., None], mass=mass)
+        cost = xp.abs(w_next - omega_star[..., None]) + 10.0 * (1.0 - viable)
+        best = xp.take_along_axis(cand, xp.argmin(cost, axis=-1)[..., None], axis=-1)[..., 0]
+        return theta_star + p["fp_gain"] * (best - theta_star), push_star
+
+    def table():
+        return ip_policy.evaluate(p["ip_theta_table"], p["ip_push_table"], omega_k, v_des)
+
+    return cond(xp, p["ip_mode"] > 0.5, table, analytic)
 
 
 def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) -> CtrlState:
@@ -150,10 +154,10 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     # ---- 2a. balance: IP projection, mid-stance decision (foot placement policy) -------------
     theta, theta_dot, l_ip = desc.ip_state(xp, obs, foot_x, slope)
     crossing = (~mid_done) & (theta >= 0.0)
-    th_new, push_new = ip_decision(xp, p, theta_dot, v_des, slope, l_ip, mass)
     omega_k = xp.where(crossing, theta_dot, cs.omega_k)
-    theta_sw = xp.where(crossing, th_new, cs.theta_sw)
-    push = xp.where(crossing, push_new, cs.push)
+    theta_sw, push = cond(
+        xp, crossing, lambda: ip_decision(xp, p, theta_dot, v_des, slope, l_ip, mass),
+        lambda: (cs.theta_sw, cs.push))
     mid_done = mid_done | crossing
 
     phi = features(xp, v_des, slope)

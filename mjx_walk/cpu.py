@@ -28,6 +28,25 @@ class Trace(NamedTuple):
     ctrl: np.ndarray
 
 
+class Descriptive:
+    """The descriptive controller as a CPU agent: :mod:`mjx_walk.episode` with numpy params.
+
+    An agent has ``start(mc, d, scn, duration) -> (state, acc)`` and
+    ``act(mc, state, d, scn, dt) -> (obs, ctrl, state, info)``; the LIPM baseline is another.
+    """
+
+    name = "descriptive"
+
+    def __init__(self, params: dict):
+        self.p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+
+    def start(self, mc, d, scn, duration):
+        return episode.start(np, self.p, mc, d, scn, duration)
+
+    def act(self, mc, cs, d, scn, dt):
+        return episode.act(np, self.p, mc, cs, d, scn, dt)
+
+
 class Runner:
     """Holds one compiled model and data; :meth:`run` plays one scenario."""
 
@@ -37,22 +56,24 @@ class Runner:
         self.d = mujoco.MjData(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
 
-    def run(self, params: dict, scn: Scenario, duration: float, *, trace: bool = False,
+    def run(self, agent, scn: Scenario, duration: float, *, trace: bool = False,
             render_fn=None):
-        """Play ``scn`` for ``duration`` seconds. Returns (summary dict, Acc, Trace | None)."""
+        """Play ``scn`` for ``duration`` seconds with ``agent`` (a parameter dict means the
+        descriptive controller). Returns (summary dict, Acc, Trace | None)."""
         m, d, mc = self.m, self.d, self.mc
-        p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+        if isinstance(agent, dict):
+            agent = Descriptive(agent)
         scn = Scenario(*[np.asarray(x) for x in scn])
         mujoco.mj_resetData(m, d)
         d.qpos[:], d.qvel[:] = episode.initial_state(scn, self.spec)
         mujoco.mj_forward(m, d)
-        cs, acc = episode.start(np, p, mc, d, scn, duration)
+        cs, acc = agent.start(mc, d, scn, duration)
         dt = m.opt.timestep * episode.CTRL_SUBSTEPS
         n = int(round(duration / dt))
         rec = [] if trace else None
         t0 = time.perf_counter()
         for i in range(n):
-            obs, ctrl, cs, info = episode.act(np, p, mc, cs, d, scn, dt)
+            obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt)
             d.ctrl[:] = ctrl
             d.xfrc_applied[:] = episode.external_forces(np, mc, scn, i * dt)
             for _ in range(episode.CTRL_SUBSTEPS):
@@ -79,10 +100,11 @@ class Runner:
         return summary, acc, tr
 
 
-def replay_json(runner: Runner, params: dict, scn: Scenario, duration: float, *,
-                policy: str, controller: str = "descriptive", trace: bool = False):
+def replay_json(runner: Runner, agent, scn: Scenario, duration: float, *,
+                policy: str, controller: str = "descriptive", trace: bool = False,
+                render_fn=None):
     """Run one scenario and build the interface.md ``replay`` JSON object."""
-    summary, acc, tr = runner.run(params, scn, duration, trace=trace)
+    summary, acc, tr = runner.run(agent, scn, duration, trace=trace, render_fn=render_fn)
     out = metrics.to_json(summary, acc, scn, duration=duration, backend="cpu",
                           controller=controller, policy=policy, wall_s=summary["wall_s"])
     return out, tr

@@ -1,0 +1,472 @@
+"""RL foot placement: PPO (Brax) on the IP step-to-step MDP, checked against exact DP.
+
+The MDP (paper section IV): state (omega_k, v_des), v_des ~ U[0.2, 2.0] m/s fixed per episode;
+action in [-1, 1]^2 mapped affinely to theta_sw in [theta_min, theta_max] and push in
+[0, push_max]; reward ``mjx_walk.ip.step``; done when the step is not viable. ``IPStepEnv`` is a
+``brax.envs.base.Env`` (one env step = one walking step).
+
+``train_ip`` trains in *segments*: each segment is one ``brax.training.agents.ppo.train`` call that
+starts from the previous segment's parameters (restore_params) with its own seed, ends in an orbax
+checkpoint under ``out_dir/checkpoints/`` and one row of ``metrics.csv``. Because a segment is a
+pure function of (parameters at its start, seed, segment index), a run killed at any moment and
+resumed from the latest checkpoint ends with the same result as one never interrupted. (Adam's
+moments restart at every segment boundary, in both cases alike.)
+
+The fitness of an iteration, and ``rl_return`` / ``dp_return`` of ``report.json``, are mean
+discounted returns over ``eval.horizon`` steps in the float64 numpy IP model, from the same fixed
+start states: v_des on ``IP_TABLE_VDES`` x omega_0 = (factor x omega*(v_des)). The DP policy is
+the greedy policy of ``ip_dp.solve_dp`` on its fine grid, interpolated in omega.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import functools
+import io
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State
+from brax.training import checkpoint as brax_checkpoint
+from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import train as ppo
+from tqdm.auto import tqdm
+
+from mjx_walk import brax_compat, ip, ip_policy
+from mjx_walk.optim import ip_dp
+
+
+def default_config(quick: bool = False) -> dict:
+    """The train-ip configuration as plain data (JSON-serialisable dict).
+
+    Args:
+      quick: the preset that finishes in a few minutes on a 2-core CPU.
+    Returns:
+      a fresh dict; keys: ip (g, leg, mass), reward (``ip.RewardParams``), bounds
+      (``ip.ActionBounds``), vdes_range, omega0_range (training start states, rad/s), gamma,
+      episode_length, segments, timesteps_per_segment, ppo (``ppo.train`` kwargs and network
+      sizes), dp (``ip_dp.DPGrid``), eval (omega0_factors, horizon).
+    """
+    cfg = {
+        "ip": {"g": ip.G, "leg": 0.95, "mass": 30.0},
+        "reward": ip.RewardParams()._asdict(),
+        "bounds": ip.ActionBounds()._asdict(),
+        "vdes_range": [0.2, 2.0],
+        "omega0_range": [0.0, 2.8],
+        "gamma": 0.95,
+        "episode_length": 100,
+        "segments": 20,
+        "timesteps_per_segment": 1_000_000,
+        "ppo": {
+            "num_envs": 256,
+            "batch_size": 256,
+            "num_minibatches": 8,
+            "unroll_length": 10,
+            "num_updates_per_batch": 4,
+            "learning_rate": 1e-3,
+            "entropy_cost": 1e-3,
+            "reward_scaling": 1.0,
+            "clipping_epsilon": 0.2,
+            "gae_lambda": 0.95,
+            "max_grad_norm": 1.0,
+            "policy_hidden": [64, 64],
+            "value_hidden": [64, 64],
+        },
+        "dp": ip_dp.DPGrid()._asdict(),
+        "eval": {"omega0_factors": [0.5, 0.75, 1.0, 1.25, 1.5], "horizon": 100},
+    }
+    if quick:
+        cfg["segments"] = 8
+        cfg["timesteps_per_segment"] = 250_000
+        cfg["ppo"].update(num_envs=128, batch_size=128)
+        cfg["dp"] = ip_dp.DPGrid(n_omega=331, n_theta=81, n_push=101)._asdict()
+    return cfg
+
+
+# ----------------------------------------------------------------------------------------------
+# The environment
+
+
+def action_to_ip(action: Any, bounds: ip.ActionBounds) -> tuple[Any, Any]:
+    """Map an action in [-1, 1]^2 (clipped) to (theta_sw (rad), push (N s)); shape (..., 2)."""
+    xp = jnp if isinstance(action, jax.Array) else np
+    a = xp.clip(action, -1.0, 1.0)
+    theta = bounds.theta_min + 0.5 * (a[..., 0] + 1.0) * (bounds.theta_max - bounds.theta_min)
+    push = 0.5 * (a[..., 1] + 1.0) * bounds.push_max
+    return theta, push
+
+
+def ip_to_action(theta: Any, push: Any, bounds: ip.ActionBounds) -> np.ndarray:
+    """Inverse of ``action_to_ip`` (numpy): (theta (rad), push (N s)) -> action (..., 2)."""
+    a0 = 2.0 * (np.asarray(theta) - bounds.theta_min) / (bounds.theta_max - bounds.theta_min) - 1
+    a1 = 2.0 * np.asarray(push) / bounds.push_max - 1.0
+    return np.stack([a0, a1], axis=-1)
+
+
+def observe(omega: Any, v_des: Any) -> Any:
+    """Policy observation (2,): omega and v_des scaled to about [-1, 1] (numpy or jax)."""
+    xp = jnp if isinstance(omega, jax.Array) or isinstance(v_des, jax.Array) else np
+    return xp.stack([xp.asarray(omega) / 1.5 - 1.0, (xp.asarray(v_des) - 1.1) / 0.9], axis=-1)
+
+
+class IPStepEnv(Env):
+    """The IP foot-placement MDP as a Brax env; one ``step`` is one walking step.
+
+    ``pipeline_state`` is the array (omega_k (rad/s), v_des (m/s)): Brax's AutoResetWrapper
+    restores pipeline_state and obs on done, so the physical state must live there, not in info.
+    """
+
+    def __init__(self, cfg: dict):
+        self._ip = dict(cfg["ip"])
+        self._reward = ip.RewardParams(**cfg["reward"])
+        self._bounds = ip.ActionBounds(**cfg["bounds"])
+        self._vdes_range = tuple(cfg["vdes_range"])
+        self._omega0_range = tuple(cfg["omega0_range"])
+
+    def reset(self, rng: jax.Array) -> State:
+        """Start state: v_des ~ U(vdes_range), omega_0 ~ U(omega0_range)."""
+        k1, k2 = jax.random.split(rng)
+        v = jax.random.uniform(k1, (), minval=self._vdes_range[0], maxval=self._vdes_range[1])
+        w = jax.random.uniform(k2, (), minval=self._omega0_range[0], maxval=self._omega0_range[1])
+        zero = jnp.zeros(())
+        return State(jnp.stack([w, v]), observe(w, v), zero, zero, {}, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Apply one step; reward per ``ip.step``; done when not viable."""
+        w, v = state.pipeline_state[0], state.pipeline_state[1]
+        theta, push = action_to_ip(action, self._bounds)
+        out = ip.step(w, theta, push, v, params=self._reward, **self._ip)
+        w_next = out.omega_next
+        done = 1.0 - out.viable.astype(jnp.float32)
+        return state.replace(
+            pipeline_state=jnp.stack([w_next, v]),
+            obs=observe(w_next, v),
+            reward=out.reward.astype(jnp.float32),
+            done=done,
+        )
+
+    @property
+    def observation_size(self) -> int:
+        return 2
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "ip"
+
+
+# ----------------------------------------------------------------------------------------------
+# Evaluation
+
+
+def eval_start_states(cfg: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fixed evaluation start states: (omega_0 (rad/s), v_des (m/s), v_index into the table grid).
+
+    v_des on ``IP_TABLE_VDES`` (so the DP is solved exactly there) times omega_0 = factor x
+    omega*(v_des) for each factor of ``cfg['eval']['omega0_factors']``; shapes (n,).
+    """
+    vgrid = ip_policy.IP_TABLE_VDES
+    gait = ip.nominal_gait(vgrid, params=ip.RewardParams(**cfg["reward"]),
+                           bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
+    f = np.asarray(cfg["eval"]["omega0_factors"], float)
+    vi = np.repeat(np.arange(vgrid.size), f.size)
+    w0 = (gait.omega[:, None] * f[None, :]).ravel()
+    return w0, vgrid[vi], vi
+
+
+def _ppo_network_factory(cfg: dict):
+    return functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=tuple(cfg["ppo"]["policy_hidden"]),
+        value_hidden_layer_sizes=tuple(cfg["ppo"]["value_hidden"]),
+    )
+
+
+def make_rl_policy(cfg: dict):
+    """Build ``params -> ((omega, v_des) -> (theta_sw, push))`` for PPO parameters (numpy I/O).
+
+    The inner function is jitted once (the network structure comes from the config) and returns
+    deterministic actions (the mode of the tanh-normal) as float64 numpy arrays.
+    """
+    nets = _ppo_network_factory(cfg)(2, 2)
+    make_inference = ppo_networks.make_inference_fn(nets)
+    bounds = ip.ActionBounds(**cfg["bounds"])
+
+    @jax.jit
+    def act(params, obs):
+        action, _ = make_inference(params, deterministic=True)(obs, jax.random.PRNGKey(0))
+        return action
+
+    def bind(params):
+        def policy(omega, v_des):
+            w = np.asarray(omega, float)
+            obs = observe(w.astype(np.float32), np.broadcast_to(v_des, w.shape).astype(np.float32))
+            a = np.asarray(act(params, jnp.asarray(obs.reshape(-1, 2))), float).reshape(obs.shape)
+            return action_to_ip(a, bounds)
+
+        return policy
+
+    return bind
+
+
+def _returns(cfg: dict, policy_vi) -> np.ndarray:
+    w0, v0, vi = eval_start_states(cfg)
+    ret, _ = ip_dp.rollout_return(
+        lambda w, k: policy_vi(w, v0, vi), w0, v0, horizon=int(cfg["eval"]["horizon"]),
+        gamma=float(cfg["gamma"]), params=ip.RewardParams(**cfg["reward"]), **cfg["ip"],
+    )
+    return ret
+
+
+# ----------------------------------------------------------------------------------------------
+# Files
+
+
+def _atomic_write(path: Path, data: bytes | str) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    mode = "wb" if isinstance(data, bytes) else "w"
+    with open(tmp, mode) as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def _atomic_npz(path: Path, **arrays: np.ndarray) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    _atomic_write(path, buf.getvalue())
+
+
+_METRIC_FIELDS = ["iteration", "env_steps", "wall_s", "fitness_mean", "fitness_best",
+                  "fitness_min", "ratio_to_dp"]
+
+
+def _write_metrics(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=_METRIC_FIELDS)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r[k] for k in _METRIC_FIELDS})
+    _atomic_write(path, buf.getvalue())
+
+
+def _read_metrics(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path) as f:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def _checkpoints(root: Path) -> list[Path]:
+    if not root.exists():
+        return []
+    return sorted(p for p in root.iterdir() if p.is_dir() and p.name.isdigit())
+
+
+def _dp_solution(cfg: dict, out_dir: Path) -> ip_dp.DPSolution:
+    """Solve (or load the cached) DP on ``IP_TABLE_VDES``; cached in dp_solution.npz."""
+    path = out_dir / "dp_solution.npz"
+    if path.exists():
+        z = np.load(path, allow_pickle=False)
+        return ip_dp.DPSolution(z["vdes"], z["omega"], z["value"], z["theta"], z["push"],
+                                float(z["gamma"]), int(z["iterations"]), float(z["residual"]),
+                                z["theta_grid"], z["push_grid"])
+    sol = ip_dp.solve_dp(
+        ip_policy.IP_TABLE_VDES, gamma=float(cfg["gamma"]), grid=ip_dp.DPGrid(**cfg["dp"]),
+        params=ip.RewardParams(**cfg["reward"]), bounds=ip.ActionBounds(**cfg["bounds"]),
+        **cfg["ip"],
+    )
+    _atomic_npz(path, **sol._asdict())
+    return sol
+
+
+# ----------------------------------------------------------------------------------------------
+# Training
+
+
+def train_ip(
+    out_dir: str | Path,
+    *,
+    config: dict | None = None,
+    seed: int = 0,
+    resume: bool = False,
+    quick: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Train the PPO foot-placement policy on the IP MDP and compare it with the DP optimum.
+
+    Writes into ``out_dir``: ``config.json`` (first), ``dp_solution.npz``, orbax checkpoints under
+    ``checkpoints/<env_steps>/`` (normalizer, policy and value params; one per segment),
+    ``metrics.csv`` (one row per segment: iteration, env_steps, wall_s, fitness_mean,
+    fitness_best, fitness_min, ratio_to_dp; fitness = mean discounted return from the evaluation
+    start states, higher is better), ``ip_tables.npz`` (theta_table, push_table from the RL policy,
+    dp_theta_table, dp_push_table, vdes_grid, omega_grid; shape (10, 32)), ``report.json`` and the
+    PNGs of ``mjx_walk.plots_ip``. All files are written atomically.
+
+    Args:
+      out_dir: output folder (created).
+      config: a ``default_config`` dict (missing keys taken from the preset); None: the preset.
+      seed: PPO seed; segment k trains with seed ``seed * 100_003 + k``.
+      resume: continue from the latest checkpoint in ``out_dir`` (same config and seed).
+      quick: use the quick preset as the base config.
+      progress: show a tqdm bar over segments.
+    Returns:
+      the report dict (also ``report.json``): rl_return, dp_return, ratio (rl / dp), dp_value
+      (mean DP V at the start states), random_return, analytic_return, env_steps, wall_s, ...
+    """
+    brax_compat.install()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = _merge(default_config(quick), config or {})
+    if resume and (out / "config.json").exists():
+        cfg = json.loads((out / "config.json").read_text())
+    else:
+        resume = False
+    _atomic_write(out / "config.json", json.dumps({**cfg, "seed": seed}, indent=2))
+    cfg.pop("seed", None)
+
+    t_start = time.time()
+    sol = _dp_solution(cfg, out)
+    t_dp = time.time() - t_start
+    dp_ret = _returns(cfg, lambda w, v, vi: ip_dp.policy(sol, w, vi))
+    dp_return = float(dp_ret.mean())
+
+    ckpt_root = out / "checkpoints"
+    ckpts = _checkpoints(ckpt_root) if resume else []
+    rows = _read_metrics(out / "metrics.csv")[: len(ckpts)] if resume else []
+    params = brax_checkpoint.load(ckpts[-1]) if ckpts else None
+    env_steps = int(ckpts[-1].name) if ckpts else 0
+    wall0 = rows[-1]["wall_s"] if rows else 0.0
+    best = max((r["fitness_best"] for r in rows), default=-np.inf)
+
+    env = IPStepEnv(cfg)
+    bind = make_rl_policy(cfg)
+    pcfg = {k: v for k, v in cfg["ppo"].items() if k not in ("policy_hidden", "value_hidden")}
+    n_seg = int(cfg["segments"])
+    bar = tqdm(range(len(ckpts), n_seg), total=n_seg, initial=len(ckpts), disable=not progress,
+               desc="train-ip", unit="seg")
+    t_seg0 = time.time()
+    for k in bar:
+        _, params, _ = ppo.train(
+            environment=env,
+            num_timesteps=int(cfg["timesteps_per_segment"]),
+            episode_length=int(cfg["episode_length"]),
+            discounting=float(cfg["gamma"]),
+            network_factory=_ppo_network_factory(cfg),
+            seed=int(seed) * 100_003 + k,
+            num_evals=2,
+            run_evals=False,
+            restore_params=params,
+            **pcfg,
+        )
+        params = jax.tree_util.tree_map(np.asarray, params)
+        ppo_steps = _ppo_env_steps(cfg)
+        env_steps += ppo_steps
+        brax_checkpoint.save(ckpt_root, env_steps, params, _ckpt_config(cfg, env))
+        ret = _returns(cfg, lambda w, v, vi, _p=params: bind(_p)(w, v))
+        best = max(best, float(ret.mean()))
+        rows.append({
+            "iteration": k + 1, "env_steps": env_steps,
+            "wall_s": round(wall0 + time.time() - t_seg0, 3),
+            "fitness_mean": float(ret.mean()), "fitness_best": best,
+            "fitness_min": float(ret.min()), "ratio_to_dp": float(ret.mean()) / dp_return,
+        })
+        _write_metrics(out / "metrics.csv", rows)
+        bar.set_postfix(ret=f"{ret.mean():.3f}", dp=f"{dp_return:.3f}")
+    bar.close()
+
+    if params is None:
+        raise RuntimeError("no PPO parameters: segments must be >= 1")
+    rl = bind(params)
+    rl_ret = _returns(cfg, lambda w, v, vi: rl(w, v))
+    w0, v0, vi = eval_start_states(cfg)
+    rng = np.random.default_rng(seed)
+    bounds = ip.ActionBounds(**cfg["bounds"])
+    rand_ret = _returns(cfg, lambda w, v, vi: action_to_ip(rng.uniform(-1, 1, w.shape + (2,)),
+                                                              bounds))
+    an_th, an_pu = ip_policy.analytic_tables(params=ip.RewardParams(**cfg["reward"]),
+                                             bounds=bounds, **cfg["ip"])
+    an_ret = _returns(cfg, lambda w, v, vi: ip_policy.evaluate(an_th, an_pu, w, v))
+
+    theta_t, push_t = ip_policy.tabulate(rl)
+    dp_fn = functools.partial(_dp_table_policy, sol)
+    dp_theta_t, dp_push_t = ip_policy.tabulate(dp_fn)
+    tab_ret = _returns(cfg, lambda w, v, vi: ip_policy.evaluate(theta_t, push_t, w, v))
+    _atomic_npz(out / "ip_tables.npz", theta_table=theta_t, push_table=push_t,
+                dp_theta_table=dp_theta_t, dp_push_table=dp_push_t,
+                vdes_grid=ip_policy.IP_TABLE_VDES, omega_grid=ip_policy.IP_TABLE_OMEGA)
+
+    rl_return = float(rl_ret.mean())
+    report = {
+        "rl_return": rl_return,
+        "dp_return": dp_return,
+        "ratio": rl_return / dp_return,
+        "rl_table_return": float(tab_ret.mean()),
+        "dp_value": float(np.mean([np.interp(w, sol.omega, sol.value[i])
+                                   for w, i in zip(w0, vi, strict=True)])),
+        "random_return": float(rand_ret.mean()),
+        "analytic_return": float(an_ret.mean()),
+        "rl_falls": int(np.sum(rl_ret < 0.5 * dp_ret)),
+        "n_start_states": int(w0.size),
+        "gamma": float(cfg["gamma"]),
+        "horizon": int(cfg["eval"]["horizon"]),
+        "env_steps": env_steps,
+        "dp_solve_s": round(t_dp, 2),
+        "wall_s": round(wall0 + time.time() - t_seg0, 2),
+        "dp_iterations": int(sol.iterations),
+        "dp_residual": float(sol.residual),
+    }
+    _atomic_write(out / "report.json", json.dumps(report, indent=2))
+
+    from mjx_walk import plots_ip  # matplotlib only when plotting
+
+    plots_ip.write_all(out, sol_omega=sol.omega, sol_vdes=sol.vdes, sol_value=sol.value,
+                       rl_policy=rl, dp_policy=dp_fn, cfg=cfg)
+    return report
+
+
+def _dp_table_policy(sol: ip_dp.DPSolution, omega: np.ndarray, v_des: np.ndarray):
+    """DP greedy policy at any (omega, v_des): exact on sol.vdes rows, linear in v_des between."""
+    w = np.asarray(omega, float)
+    v = np.broadcast_to(np.asarray(v_des, float), w.shape)
+    f = np.interp(v, sol.vdes, np.arange(sol.vdes.size))
+    i0 = np.clip(np.floor(f).astype(int), 0, max(sol.vdes.size - 2, 0))
+    i1 = np.minimum(i0 + 1, sol.vdes.size - 1)
+    a = f - i0
+    t0, p0 = ip_dp.policy(sol, w.ravel(), i0.ravel())
+    t1, p1 = ip_dp.policy(sol, w.ravel(), i1.ravel())
+    a = a.ravel()
+    return ((1 - a) * t0 + a * t1).reshape(w.shape), ((1 - a) * p0 + a * p1).reshape(w.shape)
+
+
+def _ppo_env_steps(cfg: dict) -> int:
+    """Env steps one ``ppo.train`` call really takes (it rounds up to whole training steps)."""
+    p = cfg["ppo"]
+    per = p["batch_size"] * p["unroll_length"] * p["num_minibatches"]
+    return int(np.ceil(cfg["timesteps_per_segment"] / per)) * per
+
+
+def _ckpt_config(cfg: dict, env: IPStepEnv):
+    return brax_checkpoint.network_config(
+        observation_size=env.observation_size, action_size=env.action_size,
+        normalize_observations=False, network_factory=_ppo_network_factory(cfg))
+
+
+def _merge(base: dict, over: dict) -> dict:
+    outd = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(outd.get(k), dict):
+            outd[k] = _merge(outd[k], v)
+        else:
+            outd[k] = copy.deepcopy(v)
+    return outd
