@@ -21,6 +21,7 @@ class Trace(NamedTuple):
 
     t: np.ndarray
     com: np.ndarray  # (T, 2)
+    pitch: np.ndarray
     v_fw: np.ndarray
     xpos: np.ndarray  # (T, nbody, 3) body origins
     geom: np.ndarray  # (T, 4, 3) heel/toe sphere centres
@@ -83,7 +84,7 @@ class Runner:
                                  d.qvel[ACT_QVEL], diverged=not finite)
             if rec is not None:
                 from mjx_walk.descriptors import forward_speed
-                rec.append((t, obs.com.copy(), float(forward_speed(np, obs, scn.slope)),
+                rec.append(((i + 1) * dt, obs.com.copy(), float(obs.pitch), float(forward_speed(np, obs, scn.slope)),
                             d.xpos.copy(), d.geom_xpos[mc.foot_geom_ids.reshape(-1)].copy(),
                             int(cs.stance), ctrl.copy()))
                 if render_fn is not None:

@@ -112,3 +112,31 @@ def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None 
     p_j = {k: jnp.asarray(np.asarray(a), dtype=jnp.float32) for k, a in params_P.items()}
     out = fn(p_j, scn_j, jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
     return jax.tree_util.tree_map(np.asarray, out)
+
+
+@functools.lru_cache(maxsize=4)
+def _replay_fn(duration: float, log_every: int):
+    sim = Sim()
+    return sim, jax.jit(episode_fn(sim, duration, log_every=log_every))
+
+
+class _Logs:
+    """A CPU-trace-like view of the MJX replay log (for :func:`mjx_walk.plots`)."""
+
+    def __init__(self, t, com_x, v):
+        self.t, self.com, self.v_fw = t, com_x, v
+
+
+def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5):
+    """One scenario through MJX: (summary, acc, logs) as numpy."""
+    sim, fn = _replay_fn(float(duration), log_every)
+    q, v = sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
+    p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
+    s = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])
+    summary, acc, (cx, vx) = fn(p, s, jnp.asarray(q[0], jnp.float32),
+                                jnp.asarray(v[0], jnp.float32))
+    summary = jax.tree_util.tree_map(np.asarray, summary)
+    acc = jax.tree_util.tree_map(np.asarray, acc)
+    dt = float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS * log_every
+    cx = np.asarray(cx)
+    return summary, acc, _Logs(dt * np.arange(len(cx)), cx, np.asarray(vx))

@@ -1,0 +1,440 @@
+"""``mjx-walk``: the command line. Parses flags, calls the layers below, nothing else.
+
+Bad input exits with status 2 and one line on stderr (no traceback); a fall is a result (0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "checkpoints" / "default.npz"
+
+
+class UsageError(Exception):
+    """Bad user input: reported as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one clear line, exit 2 (argparse prints usage + error)
+        raise UsageError(f"{self.prog}: {message}")
+
+
+# ---- validation ---------------------------------------------------------------------------------
+def _finite(name: str, x: float, lo: float | None = None, hi: float | None = None) -> float:
+    if not math.isfinite(x):
+        raise UsageError(f"--{name} must be finite, got {x}")
+    if (lo is not None and x < lo) or (hi is not None and x > hi):
+        raise UsageError(f"--{name} must be in [{lo}, {hi}], got {x}")
+    return x
+
+
+def _push(text: str | None):
+    if text is None:
+        return None
+    try:
+        f, d, s = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--push must be FORCE_N,DURATION_S,START_S, got {text!r}") from None
+    from mjx_walk.scenario import MAX_PUSH_N
+
+    _finite("push force", f, -MAX_PUSH_N, MAX_PUSH_N)
+    _finite("push duration", d, 0.0, 5.0)
+    _finite("push start", s, 0.0, 3600.0)
+    return (f, d, s)
+
+
+def _scenario_args(a):
+    from mjx_walk import scenario
+
+    _finite("speed", a.speed, *scenario.SPEED_RANGE)
+    _finite("slope", a.slope, *scenario.SLOPE_RANGE_DEG)
+    _finite("duration", a.duration, 0.01, 3600.0)
+    if a.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {a.seed}")
+    return scenario.make(a.speed, a.slope, _push(a.push), a.start, a.seed)
+
+
+def _load(path: str):
+    from mjx_walk.policy_io import PolicyError, load_policy
+
+    try:
+        return load_policy(path)
+    except PolicyError as e:
+        raise UsageError(str(e)) from None
+
+
+def _out_path(p: str | None) -> Path | None:
+    if p is None:
+        return None
+    path = Path(p)
+    if path.exists() and path.is_dir():
+        raise UsageError(f"output path {p!r} is a directory")
+    return path
+
+
+# ---- replay ---------------------------------------------------------------------------------------
+def _replay(a) -> dict:
+    from mjx_walk import metrics, scenario
+
+    scn = _scenario_args(a)
+    params, meta, kind = _load(a.policy)
+    outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot", "snapshots", "video")}
+    if a.backend == "mjx" and (outs["snapshots"] or outs["video"]):
+        raise UsageError("--snapshots and --video need --backend cpu")
+    if a.controller == "lipm" and a.backend == "mjx":
+        raise UsageError("--controller lipm runs on --backend cpu only (its QP is CPU code)")
+    trace = None
+    if a.backend == "cpu":
+        from mjx_walk import cpu
+
+        runner = cpu.Runner()
+        if a.controller == "lipm":
+            from mjx_walk.baseline.agent import LipmAgent
+
+            agent = LipmAgent(runner.m)
+        else:
+            agent = cpu.Descriptive(params)
+        render = _video_renderer(runner, outs["video"]) if outs["video"] else None
+        result, trace = cpu.replay_json(
+            runner, agent, scn, a.duration, policy=str(a.policy), controller=a.controller,
+            trace=bool(outs["plot"] or outs["snapshots"] or outs["video"]),
+            render_fn=render.frame if render else None)
+        if render:
+            render.close()
+    else:
+        from mjx_walk import rollout
+
+        t0 = time.perf_counter()
+        summary, acc, logs = rollout.replay(params, scn, a.duration)
+        result = metrics.to_json(summary, acc, scn, duration=a.duration, backend="mjx",
+                                 controller=a.controller, policy=str(a.policy),
+                                 wall_s=time.perf_counter() - t0)
+        trace = logs
+    from mjx_walk.policy_io import atomic_write_text
+
+    if outs["json"]:
+        atomic_write_text(outs["json"], json.dumps(result, indent=1))
+    if outs["plot"]:
+        from mjx_walk import plots
+
+        plots.speed_and_footholds(trace, result, outs["plot"])
+    if outs["snapshots"]:
+        import mujoco
+
+        from mjx_walk import plots
+
+        ids = {n: mujoco.mj_name2id(runner.m, mujoco.mjtObj.mjOBJ_BODY, n)
+               for n in ("torso", "shank_l", "shank_r", "foot_l", "foot_r")}
+        plots.snapshots(trace, ids, outs["snapshots"], slope_deg=a.slope)
+    _ = scenario
+    return result
+
+
+class _video_renderer:
+    """MuJoCo offscreen rendering to MP4 (needs a GL backend and imageio/ffmpeg)."""
+
+    def __init__(self, runner, path: Path, fps: int = 50):
+        import mujoco
+
+        try:
+            self.r = mujoco.Renderer(runner.m, 360, 640)
+        except Exception as e:  # no GL context on this machine
+            raise UsageError(f"--video needs an OpenGL backend (set MUJOCO_GL=egl or osmesa): "
+                             f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+        self.path, self.frames, self.every = path, [], max(1, int(round(1 / fps / 0.004)))
+        self.cam = mujoco.MjvCamera()
+        self.cam.distance, self.cam.azimuth, self.cam.elevation = 3.0, 90.0, -10.0
+
+    def frame(self, m, d, i):
+        if i % self.every == 0:
+            self.cam.lookat[:] = [d.qpos[0], 0.0, 0.8]
+            self.r.update_scene(d, self.cam)
+            self.frames.append(self.r.render().copy())
+
+    def close(self):
+        try:
+            import imageio.v3 as iio
+        except ImportError:
+            np.save(self.path.with_suffix(".frames.npy"), np.stack(self.frames))
+            print(f"imageio not installed: frames saved to {self.path.with_suffix('.frames.npy')}",
+                  file=sys.stderr)
+            return
+        iio.imwrite(self.path, np.stack(self.frames), fps=50)
+
+
+def cmd_replay(a) -> int:
+    r = _replay(a)
+    if not a.json:
+        print(json.dumps({k: v for k, v in r.items()
+                          if k not in ("touchdown_times_s", "footholds_x", "step_speeds")}))
+    return 0
+
+
+def cmd_demo(a) -> int:
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {a.out!r} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    ns = argparse.Namespace(
+        policy=a.policy, controller="descriptive", backend="cpu", speed=0.65, slope=0.0,
+        duration=a.duration, start="rest", push="100,0.2,5", seed=0,
+        json=str(out / "replay.json"), plot=str(out / "speed_footholds.png"),
+        snapshots=str(out / "snapshots.png"), video=None)
+    r = _replay(ns)
+    push = r["push"] or {}
+    print(f"mjx-walk demo: {r['controller']} policy {Path(a.policy).name}, 0.65 m/s from rest, "
+          f"push 100 N x 0.2 s at 5 s, {r['duration_s']:.0f} s in plain MuJoCo")
+    print(f"  fell: {r['fell']}   steps: {r['steps']}   mean speed (last 5 s): "
+          f"{r['mean_speed']:.3f} m/s")
+    print(f"  steps to speed: {r['steps_to_speed']}   peak speed after push: "
+          f"{push.get('peak_speed', float('nan')):.2f} m/s   recovery steps: "
+          f"{push.get('recovery_steps')}")
+    print(f"  stance knee {r['mean_stance_knee_deg']:.1f} deg, cost of transport "
+          f"{r['cost_of_transport']:.2f}, {r['sim_s']:.1f} s simulated in {r['wall_s']:.1f} s")
+    print(f"  wrote {out}/replay.json, speed_footholds.png, snapshots.png")
+    return 0
+
+
+# ---- grid -----------------------------------------------------------------------------------------
+def _grid_cell_cpu(job):
+    from mjx_walk import cpu, metrics
+
+    params, scn, duration, policy = job
+    runner = cpu.Runner()
+    r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
+    _ = metrics
+    return r
+
+
+def cmd_grid(a) -> int:
+    from mjx_walk import scenario
+
+    try:
+        speeds = scenario.parse_range(a.speeds)
+        slopes = scenario.parse_range(a.slopes)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    for v in speeds:
+        _finite("speeds", float(v), *scenario.SPEED_RANGE)
+    for s in slopes:
+        _finite("slopes", float(s), *scenario.SLOPE_RANGE_DEG)
+    _finite("duration", a.duration, 0.01, 3600.0)
+    push = _push(a.push)
+    params, meta, kind = _load(a.policy)
+    outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
+    cells = [scenario.make(float(v), float(s), push, a.start, 0) for v in speeds for s in slopes]
+    t0 = time.perf_counter()
+    if a.backend == "mjx":
+        from mjx_walk import metrics, rollout
+
+        batch = scenario.stack(cells)
+        res = rollout.evaluate({k: v[None] for k, v in params.items()}, batch, a.duration)
+        wall = time.perf_counter() - t0
+        results = []
+        for i, c in enumerate(cells):
+            summ = {k: np.asarray(v)[0, i] for k, v in res.items()}
+            results.append(metrics.to_json(summ, None, c, duration=a.duration, backend="mjx",
+                                           controller="descriptive", policy=str(a.policy),
+                                           wall_s=wall, lists=False))
+    else:
+        from multiprocessing import get_context
+
+        jobs = [(params, c, a.duration, str(a.policy)) for c in cells]
+        with get_context("spawn").Pool(a.workers or os.cpu_count()) as pool:
+            results = pool.map(_grid_cell_cpu, jobs)
+        for r in results:
+            for k in ("touchdown_times_s", "footholds_x", "step_speeds"):
+                r.pop(k, None)
+    wall = time.perf_counter() - t0
+    print(f"{'speed':>6} {'slope':>6} {'fell':>5} {'mean_v':>7} {'err%':>6} {'steps':>5} "
+          f"{'to_spd':>6} {'knee':>5} {'CoT':>5}")
+    ok = 0
+    for r in results:
+        err = 100 * abs(r["mean_speed"] - r["speed_cmd"]) / r["speed_cmd"]
+        ok += (not r["fell"]) and err <= 10
+        print(f"{r['speed_cmd']:6.2f} {r['slope_deg']:6.1f} {str(r['fell']):>5} "
+              f"{r['mean_speed']:7.3f} {err:6.1f} {r['steps']:5d} "
+              f"{str(r['steps_to_speed']):>6} {r['mean_stance_knee_deg']:5.1f} "
+              f"{r['cost_of_transport']:5.2f}")
+    print(f"{ok}/{len(results)} cells walk within 10 % of the command "
+          f"({a.backend}, {wall:.1f} s wall)")
+    from mjx_walk.policy_io import atomic_write_text
+
+    if outs["json"]:
+        atomic_write_text(outs["json"], json.dumps(results, indent=1))
+    if outs["plot"]:
+        from mjx_walk import plots
+
+        plots.grid_heatmap(results, outs["plot"])
+    return 0
+
+
+# ---- training / export / bench ------------------------------------------------------------------
+def cmd_train_es(a) -> int:
+    from mjx_walk.optim import es
+
+    try:
+        cfg = es.resolve_config(a.config, quick=a.quick)
+    except (ValueError, FileNotFoundError, json.JSONDecodeError) as e:
+        raise UsageError(f"--config: {e}") from None
+    if a.generations is not None:
+        if a.generations < 1:
+            raise UsageError("--generations must be >= 1")
+        cfg["generations"] = a.generations
+    es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True)
+    return 0
+
+
+def cmd_train_ip(a) -> int:
+    from mjx_walk.optim import ip_rl
+
+    cfg = None
+    if a.config:
+        try:
+            cfg = json.loads(Path(a.config).read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise UsageError(f"--config: cannot read {a.config!r}: {e}") from None
+    rep = ip_rl.train_ip(a.out, config=cfg, seed=a.seed, resume=a.resume, quick=a.quick)
+    print(json.dumps({k: rep[k] for k in rep if isinstance(rep[k], (int, float, str))}))
+    return 0
+
+
+def cmd_export(a) -> int:
+    from mjx_walk import params as P
+    from mjx_walk.policy_io import save_policy
+
+    base, meta, kind = _load(a.policy)
+    if a.ip_tables:
+        try:
+            with np.load(a.ip_tables, allow_pickle=False) as z:
+                th, pu = np.asarray(z["theta_table"]), np.asarray(z["push_table"])
+        except (OSError, KeyError, ValueError) as e:
+            raise UsageError(f"--ip-tables: {e}") from None
+        if th.shape != P.IP_TABLE_SHAPE or pu.shape != P.IP_TABLE_SHAPE:
+            raise UsageError(f"--ip-tables: tables must have shape {P.IP_TABLE_SHAPE}")
+        if not (np.isfinite(th).all() and np.isfinite(pu).all()):
+            raise UsageError("--ip-tables: non-finite values")
+        base = dict(base, ip_theta_table=th, ip_push_table=pu, ip_mode=np.array(1.0))
+        meta = dict(meta, ip_tables=str(a.ip_tables))
+    if a.run:
+        from mjx_walk.optim import es
+
+        try:
+            base, m2 = es.best_from_run(a.run, base)
+        except (FileNotFoundError, ValueError) as e:
+            raise UsageError(f"--run: {e}") from None
+        meta = dict(meta, **m2)
+    save_policy(a.out, base, meta)
+    print(f"wrote {a.out}")
+    return 0
+
+
+def cmd_bench(a) -> int:
+    from mjx_walk import bench
+
+    try:
+        sizes = [int(x) for x in a.batch.split(",")]
+    except ValueError:
+        raise UsageError(f"--batch must be a comma list of integers, got {a.batch!r}") from None
+    if any(s < 1 for s in sizes):
+        raise UsageError("--batch sizes must be >= 1")
+    _finite("duration", a.duration, 0.01, 600.0)
+    for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner):
+        print(json.dumps(rec), flush=True)
+    return 0
+
+
+# ---- parser ---------------------------------------------------------------------------------------
+def _scenario_flags(p):
+    p.add_argument("--speed", type=float, default=0.65, help="commanded speed, m/s")
+    p.add_argument("--slope", type=float, default=0.0, help="ground slope, deg (+ uphill)")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds")
+    p.add_argument("--start", choices=("rest", "walking"), default="rest")
+    p.add_argument("--push", default=None, help="FORCE_N,DURATION_S,START_S (e.g. 100,0.2,5)")
+    p.add_argument("--seed", type=int, default=0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="mjx-walk", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("replay", help="run one scenario with a policy and report")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY))
+    p.add_argument("--controller", choices=("descriptive", "lipm"), default="descriptive")
+    p.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
+    _scenario_flags(p)
+    for k in ("json", "plot", "snapshots", "video"):
+        p.add_argument(f"--{k}", default=None)
+    p.set_defaults(fn=cmd_replay)
+
+    p = sub.add_parser("demo", help="replay the shipped policy with the paper's push")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY))
+    p.add_argument("--out", default="demo_out")
+    p.add_argument("--duration", type=float, default=15.0)
+    p.set_defaults(fn=cmd_demo)
+
+    p = sub.add_parser("grid", help="evaluate a policy on a speed x slope grid")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY))
+    p.add_argument("--speeds", default="0.2:2.0:0.2")
+    p.add_argument("--slopes", default="-10:10:5")
+    p.add_argument("--duration", type=float, default=20.0)
+    p.add_argument("--start", choices=("rest", "walking"), default="walking")
+    p.add_argument("--push", default=None)
+    p.add_argument("--backend", choices=("mjx", "cpu"), default="mjx")
+    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--json", default=None)
+    p.add_argument("--plot", default=None)
+    p.set_defaults(fn=cmd_grid)
+
+    for name, fn, hlp in (("train-es", cmd_train_es, "tune the policy by ES over a grid"),
+                          ("train-ip", cmd_train_ip, "learn the IP foot-placement policy")):
+        p = sub.add_parser(name, help=hlp)
+        p.add_argument("--config", default=None, help="preset name or JSON file")
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--out", required=True)
+        p.add_argument("--resume", action="store_true")
+        p.add_argument("--quick", action="store_true")
+        if name == "train-es":
+            p.add_argument("--generations", type=int, default=None)
+        p.set_defaults(fn=fn)
+
+    p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY), help="base policy")
+    p.add_argument("--run", default=None, help="train-es run folder (its best candidate)")
+    p.add_argument("--ip-tables", default=None, help="ip_tables.npz of a train-ip run")
+    p.add_argument("--out", required=True)
+    p.set_defaults(fn=cmd_export)
+
+    p = sub.add_parser("bench", help="throughput of the closed-loop MJX rollout")
+    p.add_argument("--batch", default="1024,2048,4096")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per episode")
+    p.add_argument("--peers", action="store_true", help="also mujoco.rollout and Brax walker2d")
+    p.add_argument("--cpu-runner", action="store_true", help="also the CPU runner, one thread")
+    p.set_defaults(fn=cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        a = build_parser().parse_args(argv)
+        if getattr(a, "seed", 0) is not None and getattr(a, "seed", 0) < 0:
+            raise UsageError("--seed must be >= 0")
+        return a.fn(a)
+    except UsageError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

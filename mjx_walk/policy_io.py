@@ -1,0 +1,96 @@
+"""The ``.npz`` policy format (``mjx_walk.policy/1``): save atomically, load and validate.
+
+A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
+``controller``, one array per parameter of :mod:`mjx_walk.params` and ``meta_json`` (a JSON
+string: model hash, optimiser, seed, grid, fitness, creation time).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjx_walk import params as P
+
+FORMAT = "mjx_walk.policy/1"
+CONTROLLERS = ("descriptive", "lipm")
+
+
+class PolicyError(ValueError):
+    """A policy file is missing, malformed or inconsistent (the message says exactly what)."""
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder + os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = None,
+                controller: str = "descriptive") -> None:
+    """Validate and write a policy file atomically."""
+    errs = P.check(params)
+    if errs:
+        raise PolicyError("; ".join(errs))
+    from mjx_walk.model import model_hash
+
+    m = {"model_hash": model_hash(),
+         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    m.update(meta or {})
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+    buf = io.BytesIO()
+    np.savez(buf, format=np.array(FORMAT), controller=np.array(controller),
+             meta_json=np.array(json.dumps(m, default=float)), **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
+    """Load and validate a policy file: (params, meta, controller). Raises :class:`PolicyError`."""
+    path = Path(path)
+    if not path.exists():
+        raise PolicyError(f"policy file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise PolicyError(f"policy file {str(path)!r} is not a valid .npz: {e}") from None
+    for key in ("format", "controller", "meta_json"):
+        if key not in data:
+            raise PolicyError(f"policy file {str(path)!r} lacks '{key}'")
+    fmt = str(data.pop("format"))
+    if fmt != FORMAT:
+        raise PolicyError(f"policy file {str(path)!r} has format {fmt!r}, expected {FORMAT!r}")
+    controller = str(data.pop("controller"))
+    if controller not in CONTROLLERS:
+        raise PolicyError(f"policy file {str(path)!r}: unknown controller {controller!r}")
+    try:
+        meta = json.loads(str(data.pop("meta_json")))
+    except json.JSONDecodeError as e:
+        raise PolicyError(f"policy file {str(path)!r}: meta_json is not JSON ({e})") from None
+    errs = P.check(data)
+    if errs:
+        raise PolicyError(f"policy file {str(path)!r}: " + "; ".join(errs))
+    return {k: np.asarray(v, dtype=np.float64) for k, v in data.items()}, meta, controller
