@@ -81,11 +81,16 @@ class RewardParams(NamedTuple):
     e_scale: float = 0.4
 
 
+DEFAULT_REWARD = RewardParams()
+DEFAULT_BOUNDS = ActionBounds()
+
+
 class Gait(NamedTuple):
     """A steady (period-one) IP gait; fields broadcast like the commanded speed.
 
     omega: mid-stance angular speed omega* (rad/s); theta_sw: step half-angle (rad);
-    push: steady push-off p* = m l omega^- tan(theta) (N s); step_time: T (s); speed: 2 l sin/T (m/s);
+    push: steady push-off p* = m l omega^- tan(theta) (N s); step_time: T (s);
+    speed: 2 l sin(theta) / T (m/s);
     viable: bool, false where no steady gait of that speed exists within the bounds.
     """
 
@@ -137,7 +142,7 @@ def step_map(
 
 
 def swing_time(omega: Any, theta_sw: Any, *, g: float = G, leg: float = 1.0) -> Any:
-    """Pendulum time (s) from mid-stance (leg vertical, speed ``omega``) to stance angle ``theta_sw``.
+    """Pendulum time (s) from mid-stance (leg vertical, speed ``omega``) to angle ``theta_sw``.
 
     t = int_0^theta dphi / sqrt(omega^2 + (4 g / l) sin^2(phi / 2)). The substitution
     phi / 2 = (omega / k) sinh(u), k = sqrt(4 g / l), makes the integrand smooth even as omega -> 0
@@ -172,7 +177,7 @@ def step_time(
     g: float = G,
     leg: float = 1.0,
 ) -> Any:
-    """Step time T (s), mid-stance to mid-stance: swing down at ``omega``, swing up to ``omega_next``.
+    """Step time T (s), mid-stance to mid-stance: down at ``omega``, up to ``omega_next``.
 
     Args:
       omega: mid-stance angular speed of this step (rad/s).
@@ -220,7 +225,7 @@ def reward(
     step_time_s: Any,
     push: Any,
     *,
-    params: RewardParams = RewardParams(),
+    params: RewardParams = DEFAULT_REWARD,
     g: float = G,
     leg: float = 1.0,
     mass: float = 1.0,
@@ -250,7 +255,7 @@ def step(
     push: Any,
     v_des: Any,
     *,
-    params: RewardParams = RewardParams(),
+    params: RewardParams = DEFAULT_REWARD,
     g: float = G,
     leg: float = 1.0,
     mass: float = 1.0,
@@ -299,8 +304,8 @@ def nominal_gait(
     g: float = G,
     leg: float = 1.0,
     mass: float = 1.0,
-    params: RewardParams = RewardParams(),
-    bounds: ActionBounds = ActionBounds(),
+    params: RewardParams = DEFAULT_REWARD,
+    bounds: ActionBounds = DEFAULT_BOUNDS,
     n_theta: int = 221,
 ) -> Gait:
     """The target steady gait for a commanded speed: the reward-optimal period-one gait.

@@ -63,7 +63,7 @@ def plot_value(path: str | Path, omega: np.ndarray, vdes: np.ndarray, value: np.
 
 def plot_recovery(path: str | Path, policies: dict[str, PolicyFn], v_des: float,
                   omega0: float, *, steps: int = 10, ip_kw: dict | None = None,
-                  params: ip.RewardParams = ip.RewardParams()) -> None:
+                  params: ip.RewardParams = ip.DEFAULT_REWARD) -> None:
     """Recovery of the IP after a disturbance: omega_k and step speed over steps, per policy.
 
     Args:
@@ -86,7 +86,8 @@ def plot_recovery(path: str | Path, policies: dict[str, PolicyFn], v_des: float,
         ax[1].plot(np.arange(1, steps + 1), vs, "o-", label=name)
     ax[0].axhline(float(gait.omega), color="k", ls=":", label="omega*")
     ax[1].axhline(v_des, color="k", ls=":", label="v_des")
-    ax[0].set(xlabel="step k", ylabel="omega_k (rad/s)", title=f"recovery from omega_0={omega0:.2f}")
+    ax[0].set(xlabel="step k", ylabel="omega_k (rad/s)",
+              title=f"recovery from omega_0={omega0:.2f}")
     ax[1].set(xlabel="step k", ylabel="step speed (m/s)")
     ax[0].legend(fontsize=8)
     _save(fig, Path(path))

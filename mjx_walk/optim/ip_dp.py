@@ -29,6 +29,9 @@ class DPGrid(NamedTuple):
     n_push: int = 141
 
 
+DEFAULT_GRID = DPGrid()
+
+
 class DPSolution(NamedTuple):
     """DP result; arrays over (v_des, omega) of shape (n_v, n_omega).
 
@@ -61,12 +64,12 @@ def solve_dp(
     vdes: np.ndarray,
     *,
     gamma: float = 0.95,
-    grid: DPGrid = DPGrid(),
+    grid: DPGrid = DEFAULT_GRID,
     g: float = ip.G,
     leg: float = 0.95,
     mass: float = 30.0,
-    params: ip.RewardParams = ip.RewardParams(),
-    bounds: ip.ActionBounds = ip.ActionBounds(),
+    params: ip.RewardParams = ip.DEFAULT_REWARD,
+    bounds: ip.ActionBounds = ip.DEFAULT_BOUNDS,
     tol: float = 1e-7,
     max_iter: int = 200,
     eval_sweeps: int = 60,
@@ -99,7 +102,8 @@ def solve_dp(
                       leg=leg, mass=mass) * alive
         V = np.zeros(grid.n_omega)
         rows = np.arange(grid.n_omega)
-        for it in range(max_iter):
+        it = 0
+        for it in range(max_iter):  # noqa: B007 - `it` is read after the loop
             q = r + gamma * alive * ((1 - wt) * V[i_lo] + wt * V[i_lo + 1])
             a = np.argmax(q, axis=1)
             V_new = q[rows, a]
@@ -118,7 +122,9 @@ def solve_dp(
                       iters, resid, th_g, p_g)
 
 
-def policy(sol: DPSolution, omega: np.ndarray, v_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def policy(
+    sol: DPSolution, omega: np.ndarray, v_index: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The DP greedy policy between grid points: actions interpolated linearly in omega.
 
     Args:
@@ -141,7 +147,7 @@ def greedy_action(
     g: float = ip.G,
     leg: float = 0.95,
     mass: float = 30.0,
-    params: ip.RewardParams = ip.RewardParams(),
+    params: ip.RewardParams = ip.DEFAULT_REWARD,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact greedy action argmax_a r + gamma V(omega') at arbitrary omega (not just grid points).
 
@@ -174,7 +180,7 @@ def rollout_return(
     g: float = ip.G,
     leg: float = 0.95,
     mass: float = 30.0,
-    params: ip.RewardParams = ip.RewardParams(),
+    params: ip.RewardParams = ip.DEFAULT_REWARD,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Discounted return of a policy from start states, in the true (continuous) IP model.
 

@@ -70,7 +70,7 @@ def default_config(quick: bool = False) -> dict:
             "num_minibatches": 8,
             "unroll_length": 10,
             "num_updates_per_batch": 4,
-            "learning_rate": 1e-3,
+            "learning_rate": 3e-4,
             "entropy_cost": 1e-3,
             "reward_scaling": 1.0,
             "clipping_epsilon": 0.2,
@@ -321,7 +321,8 @@ def train_ip(
       quick: use the quick preset as the base config.
       progress: show a tqdm bar over segments.
     Returns:
-      the report dict (also ``report.json``): rl_return, dp_return, ratio (rl / dp), dp_value
+      the report dict (also ``report.json``): rl_return (of the best segment's policy; its
+      tables are saved), rl_return_final (last segment), dp_return, ratio (rl / dp), dp_value
       (mean DP V at the start states), random_return, analytic_return, env_steps, wall_s, ...
     """
     brax_compat.install()
@@ -348,6 +349,10 @@ def train_ip(
     env_steps = int(ckpts[-1].name) if ckpts else 0
     wall0 = rows[-1]["wall_s"] if rows else 0.0
     best = max((r["fitness_best"] for r in rows), default=-np.inf)
+    best_params = None
+    if rows:  # the best segment so far is the checkpoint of its row (same order)
+        k_best = int(np.argmax([r["fitness_mean"] for r in rows]))
+        best_params = brax_checkpoint.load(ckpts[k_best])
 
     env = IPStepEnv(cfg)
     bind = make_rl_policy(cfg)
@@ -374,7 +379,8 @@ def train_ip(
         env_steps += ppo_steps
         brax_checkpoint.save(ckpt_root, env_steps, params, _ckpt_config(cfg, env))
         ret = _returns(cfg, lambda w, v, vi, _p=params: bind(_p)(w, v))
-        best = max(best, float(ret.mean()))
+        if float(ret.mean()) > best:
+            best, best_params = float(ret.mean()), params
         rows.append({
             "iteration": k + 1, "env_steps": env_steps,
             "wall_s": round(wall0 + time.time() - t_seg0, 3),
@@ -387,7 +393,8 @@ def train_ip(
 
     if params is None:
         raise RuntimeError("no PPO parameters: segments must be >= 1")
-    rl = bind(params)
+    final_ret = _returns(cfg, lambda w, v, vi, _p=params: bind(_p)(w, v))
+    rl = bind(best_params)
     rl_ret = _returns(cfg, lambda w, v, vi: rl(w, v))
     w0, v0, vi = eval_start_states(cfg)
     rng = np.random.default_rng(seed)
@@ -411,6 +418,7 @@ def train_ip(
         "rl_return": rl_return,
         "dp_return": dp_return,
         "ratio": rl_return / dp_return,
+        "rl_return_final": float(final_ret.mean()),
         "rl_table_return": float(tab_ret.mean()),
         "dp_value": float(np.mean([np.interp(w, sol.omega, sol.value[i])
                                    for w, i in zip(w0, vi, strict=True)])),

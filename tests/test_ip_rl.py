@@ -1,0 +1,65 @@
+"""PPO on the IP MDP end to end (tiny): files, learning beyond random, deterministic resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from mjx_walk.optim import ip_rl
+
+TINY = {
+    "segments": 2,
+    "timesteps_per_segment": 40_960,
+    "ppo": {"num_envs": 64, "batch_size": 64},
+    "dp": {"n_omega": 161, "n_theta": 41, "n_push": 41},
+    "eval": {"omega0_factors": [0.75, 1.25], "horizon": 60},
+}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ip") / "run"
+    report = ip_rl.train_ip(out, config=TINY, seed=0, quick=True, progress=False)
+    return out, report
+
+
+def test_env_steps_and_shapes():
+    import jax
+
+    env = ip_rl.IPStepEnv(ip_rl.default_config(quick=True))
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    assert s.obs.shape == (2,)
+    s2 = jax.jit(env.step)(s, jax.numpy.zeros(2))
+    assert s2.reward.shape == () and s2.done.shape == ()
+
+
+def test_train_ip_writes_files_and_learns(tiny_run):
+    out, report = tiny_run
+    for name in ["config.json", "metrics.csv", "report.json", "ip_tables.npz", "ip_policy.png",
+                 "ip_value.png", "ip_recovery.png"]:
+        assert (out / name).exists(), name
+    assert len(list((out / "checkpoints").iterdir())) == 2
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert len(rows) == 2
+    assert {"iteration", "fitness_best", "fitness_mean", "env_steps", "wall_s"} <= set(rows[0])
+    z = np.load(out / "ip_tables.npz", allow_pickle=False)
+    for k in ["theta_table", "push_table", "dp_theta_table", "dp_push_table"]:
+        assert z[k].shape == (10, 32) and np.isfinite(z[k]).all()
+    assert json.loads((out / "report.json").read_text())["rl_return"] == report["rl_return"]
+    # learning: a clear margin over the random policy (which falls within a few steps)
+    assert report["rl_return"] > report["random_return"] + 3.0
+    assert 0.0 < report["ratio"] < 1.05
+
+
+def test_resume_matches_uninterrupted(tiny_run, tmp_path):
+    out, report = tiny_run
+    cut = tmp_path / "cut"
+    shutil.copytree(out, cut)
+    shutil.rmtree(sorted((cut / "checkpoints").iterdir())[-1])  # killed during segment 2
+    (cut / "report.json").unlink()
+    resumed = ip_rl.train_ip(cut, config=TINY, seed=0, quick=True, resume=True, progress=False)
+    np.testing.assert_allclose(resumed["rl_return"], report["rl_return"], rtol=1e-6)
