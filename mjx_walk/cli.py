@@ -289,7 +289,11 @@ def cmd_train_es(a) -> int:
         if a.generations < 1:
             raise UsageError("--generations must be >= 1")
         cfg["generations"] = a.generations
-    es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True)
+    if a.time_budget is not None:
+        _finite("time-budget", a.time_budget, 1.0, 1e7)
+    r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
+                    time_budget_s=a.time_budget)
+    print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
     return 0
 
 
@@ -347,7 +351,8 @@ def cmd_bench(a) -> int:
     if any(s < 1 for s in sizes):
         raise UsageError("--batch sizes must be >= 1")
     _finite("duration", a.duration, 0.01, 600.0)
-    for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner):
+    for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
+                         levers=a.levers):
         print(json.dumps(rec), flush=True)
     return 0
 
@@ -404,6 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--quick", action="store_true")
         if name == "train-es":
             p.add_argument("--generations", type=int, default=None)
+            p.add_argument("--time-budget", type=float, default=None,
+                           help="stop after this many seconds (resume later)")
         p.set_defaults(fn=fn)
 
     p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")
@@ -418,12 +425,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per episode")
     p.add_argument("--peers", action="store_true", help="also mujoco.rollout and Brax walker2d")
     p.add_argument("--cpu-runner", action="store_true", help="also the CPU runner, one thread")
+    p.add_argument("--levers", action="store_true", help="also solver-iteration variants")
     p.set_defaults(fn=cmd_bench)
     return ap
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """Let ``--slopes -10:10:5`` and ``--push -60,0.2,4`` parse (argparse takes a leading '-'
+    for an option)."""
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if (tok in ("--slopes", "--speeds", "--push", "--slope", "--speed") and nxt[:1] == "-"
+                and nxt[1:2].isdigit()):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
+        argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
         a = build_parser().parse_args(argv)
         if getattr(a, "seed", 0) is not None and getattr(a, "seed", 0) < 0:
             raise UsageError("--seed must be >= 0")

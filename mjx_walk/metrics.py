@@ -17,6 +17,7 @@ SPEED_TOL = 0.10  # within 10 % of the command
 MEAN_WINDOW_S = 5.0
 PEAK_WINDOW_S = 3.0  # push: peak speed looked for in this window after the push starts
 G = 9.81
+TAU_MAX = np.array([120.0, 120.0, 80.0, 120.0, 120.0, 80.0])  # actuator limits, N m
 
 
 class Acc(NamedTuple):
@@ -36,6 +37,7 @@ class Acc(NamedTuple):
     window: Any  # s: length of the mean-speed window
     work: Any  # J of positive joint work
     knee_sum: Any
+    torque_sum: Any  # sum over control steps of mean((tau / tau_max)^2)
     knee_n: Any
     peak_speed: Any
     flight_time: Any
@@ -49,7 +51,7 @@ def init(xp, com_x0, duration: float) -> Acc:
         td_com=xp.zeros(MAX_STEPS) + z, com_x0=com_x0 + z, com_x=com_x0 + z,
         com_mark=com_x0 + z, t_mark=z + max(duration - MEAN_WINDOW_S, 0.0),
         window=z + min(duration, MEAN_WINDOW_S), work=z,
-        knee_sum=z, knee_n=z, peak_speed=z, flight_time=z,
+        knee_sum=z, torque_sum=z, knee_n=z, peak_speed=z, flight_time=z,
     )
 
 
@@ -79,6 +81,7 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
         window=acc.window,
         work=acc.work + xp.where(live, power * dt, 0.0),
         knee_sum=acc.knee_sum + xp.where(live, stance_knee, 0.0),
+        torque_sum=acc.torque_sum + xp.where(live, ((ctrl / TAU_MAX) ** 2).mean(), 0.0),
         knee_n=acc.knee_n + xp.where(live, 1.0, 0.0),
         peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, v_fw), acc.peak_speed),
         flight_time=acc.flight_time + xp.where(live & flight, dt, 0.0),
@@ -127,6 +130,7 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
         "cost_of_transport": acc.work / (total_mass * G * dist),
         "mean_stance_knee_deg": xp.rad2deg(acc.knee_sum / xp.maximum(acc.knee_n, 1.0)),
         "distance": acc.com_x - acc.com_x0,
+        "torque_use": acc.torque_sum / xp.maximum(acc.knee_n, 1.0),
         "flight_time_s": acc.flight_time,
         "sim_s": acc.t,
     }
@@ -165,6 +169,7 @@ def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backen
         "mean_stance_knee_deg": float(s["mean_stance_knee_deg"]),
         "distance_m": float(s["distance"]),
         "flight_time_s": float(s["flight_time_s"]),
+        "torque_use": float(s["torque_use"]),
         "sim_s": float(s["sim_s"]),
         "wall_s": float(wall_s),
     }

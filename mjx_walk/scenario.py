@@ -88,7 +88,7 @@ class Grid:
     push_force: tuple[float, ...] = (0.0,)  # one push per seed, cycled
     push_start: float = 3.0
     push_duration: float = 0.2
-    start: str = "walking"
+    start: tuple[str, ...] = ("walking",)  # one initial state per seed, cycled
 
     def scenarios(self) -> Scenario:
         """All cells x seeds as one batch, cell-major (cell index = i // seeds)."""
@@ -98,7 +98,8 @@ class Grid:
                 for k in range(self.seeds):
                     f = self.push_force[k % len(self.push_force)]
                     push = (f, self.push_duration, self.push_start + 0.37 * k) if f else None
-                    out.append(make(v, s, push, self.start, seed=k))
+                    start = self.start[k % len(self.start)]
+                    out.append(make(v, s, push, start, seed=k))
         return stack(out)
 
     @property

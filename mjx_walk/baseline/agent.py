@@ -1,0 +1,276 @@
+"""The prescriptive baseline as a CPU agent: LIPM foot-placement MPC + task-space QP.
+
+Same interface as :class:`mjx_walk.cpu.Descriptive`::
+
+    agent = LipmAgent(mj_model)
+    state, acc = agent.start(mc, d, scn, duration)
+    obs, ctrl, state, info = agent.act(mc, state, d, scn, dt)
+
+Gait: a short double-support phase lowers the CoM to the LIPM height, then single-support
+steps of fixed duration T alternate (no double support, as the paper assumes). Every control
+step the MPC (:func:`mjx_walk.baseline.lipm.plan_footholds`) re-plans the footholds from the
+measured CoM state in the gravity frame (``scn.slope``), and the TSC
+(:func:`mjx_walk.baseline.tsc.solve`) tracks: CoM along gravity's horizontal on the LIPM
+trajectory of the current step, CoM height ``z_c`` above the ground line, torso upright with
+respect to gravity, and the swing foot on a smooth path to the MPC foothold (flat, 5 cm bump).
+A step ends when the swing foot touches the floor after half the step time (or by force at
+``T + late``). CPU only: the agent calls ``mujoco.mj_forward`` and Jacobian functions on ``d``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from mjx_walk import descriptors as desc
+from mjx_walk import metrics
+from mjx_walk import model as robot
+from mjx_walk.baseline import lipm, tsc
+from mjx_walk.controller import Info
+
+
+@dataclasses.dataclass(frozen=True)
+class LipmConfig:
+    """Baseline settings (SI units: m, s, rad; gains in 1/s^2 and 1/s)."""
+
+    com_height: float = 0.80  # m: LIPM CoM height z_c (straight-leg standing CoM ~ 0.878)
+    mpc: lipm.MPCConfig = lipm.MPCConfig()
+    qp: tsc.TSCConfig = tsc.TSCConfig()
+    settle_time: float = 0.5  # s: initial double support that lowers the CoM
+    settle_shift: float = 0.03  # m: CoM moved forward during the settle phase
+    late: float = 0.12  # s: a step is forced to end at T + late without touchdown
+    freeze: float = 0.06  # s: the foothold target is frozen this long before T
+    swing_height: float = 0.05  # m: swing-foot clearance
+    lift: float = 0.25  # fraction of T spent lifting the swing foot
+    descend: float = 0.35  # fraction of T spent lowering it
+    settle: float = 0.12  # fraction of T before the end by which the foot is over its target
+    swing_down: float = 0.008  # m: the swing target ends this far below the floor at T
+    land_speed: float = 0.15  # m/s: the swing target keeps descending after T (late touchdown)
+    kp_com_x: float = 20.0
+    kd_com_x: float = 9.0
+    kp_com_z: float = 150.0
+    kd_com_z: float = 25.0
+    kp_pitch: float = 150.0
+    kd_pitch: float = 25.0
+    kp_swing: float = 300.0
+    kd_swing: float = 35.0
+    kp_posture: float = 20.0
+    kd_posture: float = 9.0
+    w_com: float = 10.0
+    w_pitch: float = 5.0
+    w_swing: float = 3.0
+    w_posture: float = 1e-3
+    knee_nominal: float = 0.6  # rad: posture-task knee angle (null space only)
+
+
+@dataclasses.dataclass
+class LipmState:
+    """Agent state between control steps (mutable; one environment)."""
+
+    stance: int = 0  # 0 = left stance, 1 = right
+    settling: bool = True
+    t: float = 0.0  # s since start
+    t_step: float = 0.0  # s since the step began
+    steps: int = 0
+    foot_x: float = 0.0  # m: stance ankle x (ground frame)
+    s_start: Any = None  # (2,) gravity-frame CoM state at the step start
+    swing_start: Any = None  # (2,) swing ankle (x, z) at the step start
+    target_x: float = 0.0  # m: swing ankle foothold (ground frame)
+    com0: Any = None  # (2,) gravity-frame CoM (f, u) at t = 0
+    footholds: Any = None  # latest MPC plan (gravity frame)
+    qp_fail: int = 0
+
+
+def _smooth(s: float) -> tuple[float, float, float]:
+    """Cubic smoothstep on [0, 1]: value, d/ds, d2/ds2 (clamped outside)."""
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    return 3 * s * s - 2 * s**3, 6 * s - 6 * s * s, 6 - 12 * s
+
+
+class LipmAgent:
+    """LIPM foot-placement MPC + task-space QP walker (the paper's prescriptive baseline)."""
+
+    name = "lipm"
+
+    def __init__(self, mj_model: mujoco.MjModel, config: LipmConfig | None = None):
+        self.m = mj_model
+        self.cfg = config or LipmConfig()
+        self.w = lipm.omega(self.cfg.com_height)
+        self.mc = robot.model_consts(mj_model)
+        self.torso = self.mc.torso_body_id
+        self.dofs = tsc.actuated_dofs(mj_model)
+
+    # --- helpers -----------------------------------------------------------------------------
+    def _com(self, d: mujoco.MjData, slope: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gravity-frame CoM (f, u), velocity and the (2, nv) Jacobian of (f, u)."""
+        jac = np.zeros((3, self.m.nv))
+        mujoco.mj_jacSubtreeCom(self.m, d, jac, self.torso)
+        c, s = np.cos(slope), np.sin(slope)
+        rot = np.array([[c, -s], [s, c]])
+        j = rot @ jac[[0, 2]]
+        pos = rot @ d.subtree_com[self.torso][[0, 2]]
+        return pos, j @ d.qvel, j
+
+    def _new_step(self, st: LipmState, d: mujoco.MjData, slope: float, stance: int) -> None:
+        pos, vel, _ = self._com(d, slope)
+        st.stance = stance
+        st.t_step = 0.0
+        st.foot_x = float(d.xpos[self.mc.foot_body_ids[stance], 0])
+        st.s_start = np.array([pos[0], vel[0]])
+        sw = d.xpos[self.mc.foot_body_ids[1 - stance]]
+        st.swing_start = np.array([sw[0], sw[2]])
+        st.target_x = float(sw[0])
+
+    def _swing_ref(self, st: LipmState, ankle_h: float):
+        """Swing-ankle reference ((x, xd, xdd), (z, zd, zdd)) in the ground frame (m, s).
+
+        The foot first lifts (z to ``swing_height`` over ``lift`` of the step), moves forward
+        between ``lift / 2`` and ``1 - settle`` of the step, and lowers over the last
+        ``descend`` of the step; past T it keeps descending at ``land_speed``.
+        """
+        cfg = self.cfg
+        T = cfg.mpc.step_time
+        sph = st.t_step / T
+        x0, z0 = st.swing_start
+
+        def seg(a: float, b: float) -> tuple[float, float, float]:
+            v, dv, ddv = _smooth((sph - a) / (b - a))
+            k = 1.0 / ((b - a) * T)
+            return v, dv * k, ddv * k * k
+
+        xa = seg(0.5 * cfg.lift, 1.0 - cfg.settle)
+        dx = st.target_x - x0
+        up = seg(0.0, cfg.lift)
+        down = seg(1.0 - cfg.descend, 1.0)
+        top = ankle_h + cfg.swing_height
+        late = max(st.t_step - T, 0.0)
+        drop = cfg.swing_height + cfg.swing_down
+        z = z0 + (top - z0) * up[0] - drop * down[0] - cfg.land_speed * late
+        zd = (top - z0) * up[1] - drop * down[1] - cfg.land_speed * (late > 0.0)
+        zdd = (top - z0) * up[2] - drop * down[2]
+        return (x0 + dx * xa[0], dx * xa[1], dx * xa[2]), (z, zd, zdd)
+
+    # --- agent interface ---------------------------------------------------------------------
+    def start(self, mc: robot.ModelConsts, d: mujoco.MjData, scn, duration: float):
+        """Initial agent state and metric accumulators (``d`` after forward kinematics)."""
+        mujoco.mj_forward(self.m, d)
+        slope = float(scn.slope)
+        pos, _, _ = self._com(d, slope)
+        st = LipmState(com0=pos)
+        st.foot_x = float(d.xpos[mc.foot_body_ids[0], 0])
+        obs = desc.observe(np, mc, d)
+        return st, metrics.init(np, obs.com[0], duration)
+
+    def act(self, mc: robot.ModelConsts, st: LipmState, d: mujoco.MjData, scn, dt: float):
+        """One control step: (obs, ctrl (6,) N m, state, Info)."""
+        cfg, m = self.cfg, self.m
+        slope, v_des = float(scn.slope), float(scn.speed)
+        mujoco.mj_forward(m, d)
+        obs = desc.observe(np, mc, d)
+        touchdown = False
+        st.t += dt
+        st.t_step += dt
+        # --- supervisory state machine ---
+        if st.settling and st.t >= cfg.settle_time:
+            st.settling = False
+            self._new_step(st, d, slope, 0)
+        elif not st.settling:
+            sw = 1 - st.stance
+            T = cfg.mpc.step_time
+            if (st.t_step > 0.5 * T and bool(obs.contact[sw])) or st.t_step > T + cfg.late:
+                self._new_step(st, d, slope, sw)
+                st.steps += 1
+                touchdown = True
+        pos, vel, jcom = self._com(d, slope)
+        tasks: list[tsc.Task] = []
+        c, s = np.cos(slope), np.sin(slope)
+        # --- CoM ---
+        if st.settling:
+            a, ad, add = _smooth(st.t / cfg.settle_time)
+            dur = cfg.settle_time
+            f_ref = st.com0[0] + cfg.settle_shift * a
+            fd_ref, fdd_ref = cfg.settle_shift * ad / dur, cfg.settle_shift * add / dur**2
+            u_goal = cfg.com_height + np.tan(slope) * f_ref
+            u_ref = st.com0[1] + (u_goal - st.com0[1]) * a
+            ud_ref = (u_goal - st.com0[1]) * ad / dur
+            udd_ref = (u_goal - st.com0[1]) * add / dur**2
+            stance_bodies = [0, 1]
+        else:
+            p0 = st.foot_x * c
+            ref = lipm.lipm_propagate(st.s_start, p0, st.t_step, self.w)
+            f_ref, fd_ref = ref
+            fdd_ref = self.w**2 * (f_ref - p0)
+            u_ref = cfg.com_height + np.tan(slope) * pos[0]
+            ud_ref, udd_ref = np.tan(slope) * vel[0], 0.0
+            stance_bodies = [st.stance]
+        acc_f = fdd_ref + cfg.kp_com_x * (f_ref - pos[0]) + cfg.kd_com_x * (fd_ref - vel[0])
+        acc_u = udd_ref + cfg.kp_com_z * (u_ref - pos[1]) + cfg.kd_com_z * (ud_ref - vel[1])
+        tasks.append(tsc.Task(jcom, np.array([acc_f, acc_u]), cfg.w_com))
+        # --- torso pitch: upright with respect to gravity ---
+        jp = np.zeros((1, m.nv))
+        jp[0, robot.Q_PITCH] = 1.0
+        acc_p = cfg.kp_pitch * (slope - d.qpos[robot.Q_PITCH]) - cfg.kd_pitch * d.qvel[robot.Q_PITCH]
+        tasks.append(tsc.Task(jp, np.array([acc_p]), cfg.w_pitch))
+        # --- swing foot to the MPC foothold ---
+        if not st.settling:
+            T = cfg.mpc.step_time
+            t_rem = T - st.t_step
+            if t_rem > cfg.freeze:
+                p0 = st.foot_x * c
+                plan = lipm.plan_footholds(np.array([pos[0], vel[0]]), p0, t_rem, v_des,
+                                           self.w, cfg.mpc)
+                st.footholds = plan
+                st.target_x = float(plan[0] / c)
+            sw = 1 - st.stance
+            body = int(mc.foot_body_ids[sw])
+            jf, _ = tsc.foot_jac(m, d, body)
+            ah = mc.leg_length - mc.thigh_length - mc.shank_length  # ankle height (m)
+            (x_ref, xd_ref, xdd_ref), (z_ref, zd_ref, zdd_ref) = self._swing_ref(st, ah)
+            vf = jf @ d.qvel
+            foot_pitch = (d.qpos[robot.Q_PITCH] - d.qpos[robot.Q_LEG[sw][0]]
+                          + d.qpos[robot.Q_LEG[sw][1]] - d.qpos[robot.Q_LEG[sw][2]])
+            acc_sw = np.array([
+                xdd_ref + cfg.kp_swing * (x_ref - d.xpos[body, 0]) + cfg.kd_swing * (xd_ref - vf[0]),
+                zdd_ref + cfg.kp_swing * (z_ref - d.xpos[body, 2]) + cfg.kd_swing * (zd_ref - vf[1]),
+                cfg.kp_swing * (0.0 - foot_pitch) - cfg.kd_swing * vf[2],
+            ])
+            tasks.append(tsc.Task(jf, acc_sw, cfg.w_swing))
+        # --- posture (null space regulariser on the leg joints) ---
+        jq = np.zeros((6, m.nv))
+        jq[np.arange(6), self.dofs] = 1.0
+        q_nom = np.tile([0.0, cfg.knee_nominal, 0.0], 2)
+        acc_q = cfg.kp_posture * (q_nom - d.qpos[self.dofs]) - cfg.kd_posture * d.qvel[self.dofs]
+        tasks.append(tsc.Task(jq, acc_q, cfg.w_posture))
+        bodies = [int(mc.foot_body_ids[i]) for i in stance_bodies]
+        geoms = [(int(mc.foot_geom_ids[i, 0]), int(mc.foot_geom_ids[i, 1])) for i in stance_bodies]
+        res = tsc.solve(m, d, tasks, bodies, geoms, slope, cfg.qp)
+        if not res.ok:
+            st.qp_fail += 1
+        lim = np.asarray(cfg.qp.torque_limit)
+        ctrl = np.clip(res.tau, -lim, lim) if res.ok else np.zeros(m.nu)
+        theta = desc.ip_state(np, obs, st.foot_x, slope)[0]
+        info = Info(touchdown=np.bool_(touchdown), foothold=np.float64(st.foot_x),
+                    theta=theta, flight=~obs.contact.any(),
+                    stance_knee=obs.q[st.stance, 1])
+        return obs, ctrl, st, info
+
+
+def run(speed: float = 0.65, slope_deg: float = 0.0, duration: float = 20.0,
+        push: tuple[float, float, float] | None = None,
+        config: LipmConfig | None = None) -> dict:
+    """Convenience: play one scenario with the baseline on the CPU runner; the summary dict."""
+    from mjx_walk import cpu, scenario
+
+    runner = cpu.Runner()
+    summary, _, _ = runner.run(LipmAgent(runner.m, config), scenario.make(speed, slope_deg, push),
+                               duration)
+    return summary
+
+
+__all__ = ["LipmAgent", "LipmConfig", "LipmState", "run"]

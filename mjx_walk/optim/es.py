@@ -1,0 +1,262 @@
+"""Evolution strategies (evosax) over the controller's parameter pytree on speed x slope grids.
+
+All candidates x grid cells x seeds of one generation are evaluated in ONE jitted, batched MJX
+call (:func:`mjx_walk.rollout.make_batch_rollout`). The search runs in a normalised space
+``z``: ``params = default + z * scale`` clipped to the bounds (:mod:`mjx_walk.params`).
+
+Runs write ``config.json`` first, orbax checkpoints of the full ES state under
+``OUT/checkpoints/`` after every generation, ``metrics.csv`` and ``policy.npz`` (best so far,
+atomically). Randomness of generation g is ``fold_in(key(seed), g)``, so a run killed at any
+moment and resumed from its last checkpoint ends with the same result as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_walk import params as P
+from mjx_walk import policy_io, rollout, scenario
+from mjx_walk.optim import fitness as F
+
+STRATEGIES = ("CMA_ES", "Open_ES", "SNES")
+
+PRESETS: dict[str, dict] = {
+    # The paper's grid on the GPU: 10 speeds x 5 slopes x 2 seeds (one pushed), 10 s episodes.
+    "grid": {
+        "strategy": "CMA_ES", "popsize": 96, "generations": 300, "sigma": 0.3,
+        "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
+        "seeds": 2, "push_force": [0.0, 60.0], "push_start": 4.0, "push_duration": 0.2,
+        "start": ["walking", "rest"], "duration": 8.0, "weights": F.DEFAULT_WEIGHTS,
+        "tune": list(P.TUNABLE),
+    },
+    # A few minutes on a 2-core CPU.
+    "quick": {
+        "strategy": "CMA_ES", "popsize": 8, "generations": 4, "sigma": 0.3,
+        "speeds": [0.6, 1.2], "slopes_deg": [0.0], "seeds": 1, "push_force": [0.0],
+        "push_start": 3.0, "push_duration": 0.2, "start": "walking", "duration": 2.0,
+        "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE),
+    },
+}
+
+
+def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
+    """A config dict from a preset name, a JSON file (overrides on the 'grid' preset), or None."""
+    if quick and name_or_path is None:
+        return copy.deepcopy(PRESETS["quick"])
+    if name_or_path is None:
+        return copy.deepcopy(PRESETS["grid"])
+    if name_or_path in PRESETS:
+        return copy.deepcopy(PRESETS[name_or_path])
+    over = json.loads(Path(name_or_path).read_text())
+    if not isinstance(over, dict):
+        raise ValueError("a config file must hold a JSON object")
+    cfg = copy.deepcopy(PRESETS[over.pop("base", "grid")])
+    unknown = set(over) - set(cfg)
+    if unknown:
+        raise ValueError(f"unknown config keys {sorted(unknown)}")
+    cfg.update(over)
+    return validate(cfg)
+
+
+def validate(cfg: dict) -> dict:
+    if cfg["strategy"] not in STRATEGIES:
+        raise ValueError(f"strategy must be one of {STRATEGIES}")
+    if int(cfg["popsize"]) < 2 or int(cfg["generations"]) < 1:
+        raise ValueError("popsize >= 2 and generations >= 1 needed")
+    bad = [k for k in cfg["tune"] if k not in P.TUNABLE]
+    if bad:
+        raise ValueError(f"not tunable: {bad}")
+    if not all(np.isfinite(cfg["speeds"])) or not all(np.isfinite(cfg["slopes_deg"])):
+        raise ValueError("speeds and slopes must be finite")
+    return cfg
+
+
+def grid_of(cfg: dict) -> scenario.Grid:
+    return scenario.Grid(speeds=tuple(cfg["speeds"]), slopes_deg=tuple(cfg["slopes_deg"]),
+                         seeds=int(cfg["seeds"]), push_force=tuple(cfg["push_force"]),
+                         push_start=float(cfg["push_start"]),
+                         push_duration=float(cfg["push_duration"]),
+                         start=tuple(np.atleast_1d(cfg["start"]).tolist()))
+
+
+class Problem:
+    """Maps normalised vectors z (P, D) to fitness (P,) with one batched MJX call."""
+
+    def __init__(self, cfg: dict, base: dict | None = None, sim: rollout.Sim | None = None):
+        self.cfg = cfg
+        self.names = tuple(cfg["tune"])
+        self.base = base if base is not None else P.default_params()
+        self.x0 = P.flatten(self.base, self.names)
+        self.scale = P.flat_scale(self.names)
+        self.lo, self.hi = P.flat_bounds(self.names)
+        self.sim = sim or rollout.Sim()
+        self.duration = float(cfg["duration"])
+        self.scn = grid_of(cfg).scenarios()
+        q, v = self.sim.initial_states(self.scn)
+        self._q, self._v = jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32)
+        self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x)) for x in self.scn])
+        self._rollout = rollout.make_batch_rollout(self.sim, self.duration)
+        self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
+        self.weights = dict(cfg["weights"])
+        self.n_env = int(np.asarray(self.scn.speed).shape[0])
+        self.steps_per_episode = int(round(self.duration / float(self.sim.m.opt.timestep)))
+
+    def params_of(self, z):
+        """Parameter dict (batched over the leading axes of z) for normalised vectors z."""
+        xp = jnp if isinstance(z, jax.Array) else np
+        x = xp.clip(self.x0 + z * self.scale, self.lo, self.hi)
+        base = self._base_j if xp is jnp else self.base
+        out = P.unflatten(xp, x, base, self.names)
+        lead = z.shape[:-1]
+        return {k: (v if k in self.names else xp.broadcast_to(v, lead + np.shape(v)))
+                for k, v in out.items()}
+
+    def evaluate(self, z):
+        """(fitness (P,), per-term means dict of (P,)) for z of shape (P, D), on device."""
+        summary = self._rollout(self.params_of(z), self._scn, self._q, self._v)
+        t = F.terms(summary, self._scn.speed[None, :], self.duration)
+        return F.aggregate(t, self.weights, axis=-1)
+
+
+def make_strategy(cfg: dict, dim: int):
+    from evosax.algorithms import CMA_ES, SNES, Open_ES
+
+    cls = {"CMA_ES": CMA_ES, "Open_ES": Open_ES, "SNES": SNES}[cfg["strategy"]]
+    es = cls(population_size=int(cfg["popsize"]), solution=jnp.zeros(dim))
+    hp = es.default_params.replace(std_init=float(cfg["sigma"]))
+    return es, hp
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    policy_io.atomic_write_text(path, buf.getvalue())
+
+
+def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resume: bool = False,
+             progress: bool = True, base: dict | None = None,
+             time_budget_s: float | None = None) -> dict:
+    """Run ES; returns ``{"fitness_best", "generations", "env_steps", "wall_s", "params"}``.
+
+    Args:
+      out: run folder (config.json, checkpoints/, metrics.csv, policy.npz).
+      config: a config dict (see ``PRESETS``); seed: master seed;
+      resume: continue from the latest checkpoint in ``out`` (config.json must match).
+      time_budget_s: stop cleanly (after a checkpoint) once this much wall time has passed in
+        this call; ``--resume`` continues exactly where it stopped.
+    """
+    import orbax.checkpoint as ocp
+
+    out = Path(out).resolve()
+    cfg = validate(copy.deepcopy(config or PRESETS["grid"]))
+    cfg_path = out / "config.json"
+    if resume and cfg_path.exists():
+        saved = json.loads(cfg_path.read_text())
+        if saved["config"] != json.loads(json.dumps(cfg)) or saved["seed"] != seed:
+            raise ValueError(f"--resume: config/seed differ from {cfg_path}")
+    out.mkdir(parents=True, exist_ok=True)
+    policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
+
+    prob = Problem(cfg, base)
+    es, hp = make_strategy(cfg, prob.x0.size)
+    key = jax.random.key(seed)
+    state = es.init(jax.random.fold_in(key, 10**6), jnp.zeros(prob.x0.size), hp)
+    eval_fn = jax.jit(prob.evaluate)
+    ask = jax.jit(es.ask)
+    tell = jax.jit(es.tell)
+
+    mngr = ocp.CheckpointManager(out / "checkpoints",
+                                 options=ocp.CheckpointManagerOptions(max_to_keep=3))
+    rows: list[dict] = []
+    best_f, best_z = -np.inf, np.zeros(prob.x0.size)
+    start_gen, wall0 = 0, 0.0
+    if resume and mngr.latest_step() is not None:
+        step = mngr.latest_step()
+        tmpl = {"state": state, "best_f": np.float64(0), "best_z": best_z, "wall": np.float64(0)}
+        ck = mngr.restore(step, args=ocp.args.StandardRestore(tmpl))
+        state, best_f, best_z = ck["state"], float(ck["best_f"]), np.asarray(ck["best_z"])
+        wall0 = float(ck["wall"])
+        start_gen = step + 1
+        if (out / "metrics.csv").exists():
+            with open(out / "metrics.csv") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= step]
+
+    gens = int(cfg["generations"])
+    pbar = None
+    if progress:
+        from tqdm import tqdm
+
+        pbar = tqdm(total=gens, initial=start_gen, desc="train-es", unit="gen")
+    t0 = time.perf_counter() - wall0
+    steps_per_gen = int(cfg["popsize"]) * prob.n_env * prob.steps_per_episode
+    t_call = time.perf_counter()
+    for g in range(start_gen, gens):
+        if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
+            break
+        kg = jax.random.fold_in(key, g)
+        k_ask, k_tell = jax.random.split(kg)
+        z, state = ask(k_ask, state, hp)
+        fit, means = eval_fn(z)
+        fit = jnp.where(jnp.isfinite(fit), fit, -1e6)
+        state, _ = tell(k_tell, z, -fit, state, hp)  # evosax minimises
+        fit_np = np.asarray(fit)
+        i = int(np.argmax(fit_np))
+        if fit_np[i] > best_f:
+            best_f, best_z = float(fit_np[i]), np.asarray(z[i], dtype=np.float64)
+            meta = {"optimiser": f"evosax {cfg['strategy']}", "seed": seed, "generation": g,
+                    "fitness": best_f, "grid": {k: cfg[k] for k in ("speeds", "slopes_deg")}}
+            policy_io.save_policy(out / "policy.npz", prob.params_of(best_z), meta)
+        wall = time.perf_counter() - t0
+        row = {"iteration": g, "fitness_best": best_f, "fitness_mean": float(fit_np.mean()),
+               "fitness_gen_best": float(fit_np[i]), "env_steps": steps_per_gen * (g + 1),
+               "wall_s": round(wall, 3)}
+        row.update({f"term_{k}": float(np.asarray(v)[i]) for k, v in means.items()})
+        rows.append(row)
+        _write_csv(out / "metrics.csv", rows)
+        mngr.save(g, args=ocp.args.StandardSave(
+            {"state": state, "best_f": np.float64(best_f), "best_z": best_z,
+             "wall": np.float64(wall)}))
+        mngr.wait_until_finished()
+        if pbar is not None:
+            pbar.set_postfix(best=f"{best_f:.3f}", mean=f"{fit_np.mean():.3f}")
+            pbar.update(1)
+    if pbar is not None:
+        pbar.close()
+    mngr.close()
+    done = len(rows)
+    return {"fitness_best": best_f, "generations": done, "env_steps": steps_per_gen * done,
+            "wall_s": time.perf_counter() - t0, "params": prob.params_of(best_z), "rows": rows}
+
+
+def best_from_run(run: str | Path, base: dict) -> tuple[dict, dict]:
+    """The best candidate of a train-es run folder (from its latest checkpoint)."""
+    import orbax.checkpoint as ocp
+
+    run = Path(run).resolve()
+    cfg = json.loads((run / "config.json").read_text())["config"]
+    names = tuple(cfg["tune"])
+    mngr = ocp.CheckpointManager(run / "checkpoints")
+    step = mngr.latest_step()
+    if step is None:
+        raise FileNotFoundError(f"no checkpoint in {run / 'checkpoints'}")
+    ck = mngr.restore(step)
+    z = np.asarray(ck["best_z"], dtype=np.float64)
+    x = np.clip(P.flatten(base, names) + z * P.flat_scale(names), *P.flat_bounds(names))
+    return P.unflatten(np, x, base, names), {"optimiser": f"evosax {cfg['strategy']}",
+                                             "run": str(run), "generation": int(step),
+                                             "fitness": float(ck["best_f"])}
+
+
