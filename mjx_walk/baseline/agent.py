@@ -12,7 +12,7 @@ step the MPC (:func:`mjx_walk.baseline.lipm.plan_footholds`) re-plans the footho
 measured CoM state in the gravity frame (``scn.slope``), and the TSC
 (:func:`mjx_walk.baseline.tsc.solve`) tracks: CoM along gravity's horizontal on the LIPM
 trajectory of the current step, CoM height ``z_c`` above the ground line, torso upright with
-respect to gravity, and the swing foot on a smooth path to the MPC foothold (flat, 5 cm bump).
+respect to gravity, and the swing foot on a smooth path to the MPC foothold (flat, 5 cm clearance).
 A step ends when the swing foot touches the floor after half the step time (or by force at
 ``T + late``). CPU only: the agent calls ``mujoco.mj_forward`` and Jacobian functions on ``d``.
 """
@@ -41,28 +41,31 @@ class LipmConfig:
     qp: tsc.TSCConfig = tsc.TSCConfig()
     settle_time: float = 0.5  # s: initial double support that lowers the CoM
     settle_shift: float = 0.03  # m: CoM moved forward during the settle phase
+    early: float = 0.03  # s: touchdown accepted from T - early on (foot within 4 mm of floor)
     late: float = 0.12  # s: a step is forced to end at T + late without touchdown
     freeze: float = 0.06  # s: the foothold target is frozen this long before T
     swing_height: float = 0.05  # m: swing-foot clearance
-    lift: float = 0.25  # fraction of T spent lifting the swing foot
+    lift: float = 0.15  # fraction of T spent lifting the swing foot
     descend: float = 0.35  # fraction of T spent lowering it
-    settle: float = 0.12  # fraction of T before the end by which the foot is over its target
-    swing_down: float = 0.008  # m: the swing target ends this far below the floor at T
+    settle: float = 0.05  # fraction of T before the end by which the foot is over its target
+    swing_down: float = 0.0  # m: the swing target ends this far below the floor at T
     land_speed: float = 0.15  # m/s: the swing target keeps descending after T (late touchdown)
-    kp_com_x: float = 20.0
-    kd_com_x: float = 9.0
+    kp_com_x: float = 5.0
+    kd_com_x: float = 3.0
     kp_com_z: float = 150.0
     kd_com_z: float = 25.0
-    kp_pitch: float = 150.0
-    kd_pitch: float = 25.0
+    kp_pitch: float = 80.0
+    kd_pitch: float = 18.0
     kp_swing: float = 300.0
     kd_swing: float = 35.0
     kp_posture: float = 20.0
     kd_posture: float = 9.0
     w_com: float = 10.0
-    w_pitch: float = 5.0
-    w_swing: float = 3.0
+    w_pitch: float = 0.5
+    w_swing: float = 3.0  # swing ankle x
+    w_swing_z: float = 5.0  # swing ankle height and foot pitch
     w_posture: float = 1e-3
+    dist_gain: float = 0.3  # per-step filter gain of the LIPM-error estimate (0 = plain MPC)
     knee_nominal: float = 0.6  # rad: posture-task knee angle (null space only)
 
 
@@ -82,15 +85,19 @@ class LipmState:
     com0: Any = None  # (2,) gravity-frame CoM (f, u) at t = 0
     footholds: Any = None  # latest MPC plan (gravity frame)
     qp_fail: int = 0
+    dist: Any = None  # (2,) offset-free MPC: filtered per-step LIPM prediction error [m, m/s]
+    td_state: Any = None  # (2,) gravity-frame CoM state at the last touchdown
+    td_foot: float = 0.0  # m: support (gravity frame) during the step that just ended
 
 
 def _smooth(s: float) -> tuple[float, float, float]:
-    """Cubic smoothstep on [0, 1]: value, d/ds, d2/ds2 (clamped outside)."""
+    """Quintic (minimum-jerk) smoothstep on [0, 1]: value, d/ds, d2/ds2 (clamped outside)."""
     if s <= 0.0:
         return 0.0, 0.0, 0.0
     if s >= 1.0:
         return 1.0, 0.0, 0.0
-    return 3 * s * s - 2 * s**3, 6 * s - 6 * s * s, 6 - 12 * s
+    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
+            60 * s - 180 * s**2 + 120 * s**3)
 
 
 class LipmAgent:
@@ -107,18 +114,26 @@ class LipmAgent:
         self.dofs = tsc.actuated_dofs(mj_model)
 
     # --- helpers -----------------------------------------------------------------------------
-    def _com(self, d: mujoco.MjData, slope: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Gravity-frame CoM (f, u), velocity and the (2, nv) Jacobian of (f, u)."""
-        jac = np.zeros((3, self.m.nv))
-        mujoco.mj_jacSubtreeCom(self.m, d, jac, self.torso)
+    def _com(self, d: mujoco.MjData, slope: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                             np.ndarray]:
+        """Gravity-frame CoM (f, u) (m), velocity (m/s), the (2, nv) Jacobian of (f, u) and
+        its ``Jdot qdot`` (m/s^2)."""
+        jac, jdq = tsc.com_jac(self.m, d, self.torso)
         c, s = np.cos(slope), np.sin(slope)
         rot = np.array([[c, -s], [s, c]])
-        j = rot @ jac[[0, 2]]
+        j = rot @ jac
         pos = rot @ d.subtree_com[self.torso][[0, 2]]
-        return pos, j @ d.qvel, j
+        return pos, j @ d.qvel, j, rot @ jdq
 
     def _new_step(self, st: LipmState, d: mujoco.MjData, slope: float, stance: int) -> None:
-        pos, vel, _ = self._com(d, slope)
+        pos, vel, _, _ = self._com(d, slope)
+        s_now = np.array([pos[0], vel[0]])
+        if st.td_state is not None and self.cfg.dist_gain > 0.0:
+            pred = lipm.lipm_propagate(st.td_state, st.td_foot, st.t_step, self.w)
+            err = (s_now - pred) * (self.cfg.mpc.step_time / max(st.t_step, 1e-3))
+            st.dist = (1.0 - self.cfg.dist_gain) * st.dist + self.cfg.dist_gain * err
+        st.td_state = s_now
+        st.td_foot = float(d.xpos[self.mc.foot_body_ids[stance], 0] * np.cos(slope))
         st.stance = stance
         st.t_step = 0.0
         st.foot_x = float(d.xpos[self.mc.foot_body_ids[stance], 0])
@@ -161,8 +176,8 @@ class LipmAgent:
         """Initial agent state and metric accumulators (``d`` after forward kinematics)."""
         mujoco.mj_forward(self.m, d)
         slope = float(scn.slope)
-        pos, _, _ = self._com(d, slope)
-        st = LipmState(com0=pos)
+        pos, _, _, _ = self._com(d, slope)
+        st = LipmState(com0=pos, dist=np.zeros(2))
         st.foot_x = float(d.xpos[mc.foot_body_ids[0], 0])
         obs = desc.observe(np, mc, d)
         return st, metrics.init(np, obs.com[0], duration)
@@ -183,13 +198,13 @@ class LipmAgent:
         elif not st.settling:
             sw = 1 - st.stance
             T = cfg.mpc.step_time
-            if (st.t_step > 0.5 * T and bool(obs.contact[sw])) or st.t_step > T + cfg.late:
+            if (st.t_step >= T - cfg.early and bool(obs.contact[sw])) or st.t_step > T + cfg.late:
                 self._new_step(st, d, slope, sw)
                 st.steps += 1
                 touchdown = True
-        pos, vel, jcom = self._com(d, slope)
+        pos, vel, jcom, jcom_dq = self._com(d, slope)
         tasks: list[tsc.Task] = []
-        c, s = np.cos(slope), np.sin(slope)
+        c = np.cos(slope)
         # --- CoM ---
         if st.settling:
             a, ad, add = _smooth(st.t / cfg.settle_time)
@@ -211,11 +226,12 @@ class LipmAgent:
             stance_bodies = [st.stance]
         acc_f = fdd_ref + cfg.kp_com_x * (f_ref - pos[0]) + cfg.kd_com_x * (fd_ref - vel[0])
         acc_u = udd_ref + cfg.kp_com_z * (u_ref - pos[1]) + cfg.kd_com_z * (ud_ref - vel[1])
-        tasks.append(tsc.Task(jcom, np.array([acc_f, acc_u]), cfg.w_com))
+        tasks.append(tsc.Task(jcom, np.array([acc_f, acc_u]) - jcom_dq, cfg.w_com))
         # --- torso pitch: upright with respect to gravity ---
         jp = np.zeros((1, m.nv))
         jp[0, robot.Q_PITCH] = 1.0
-        acc_p = cfg.kp_pitch * (slope - d.qpos[robot.Q_PITCH]) - cfg.kd_pitch * d.qvel[robot.Q_PITCH]
+        pitch, pitch_vel = d.qpos[robot.Q_PITCH], d.qvel[robot.Q_PITCH]
+        acc_p = cfg.kp_pitch * (slope - pitch) - cfg.kd_pitch * pitch_vel
         tasks.append(tsc.Task(jp, np.array([acc_p]), cfg.w_pitch))
         # --- swing foot to the MPC foothold ---
         if not st.settling:
@@ -224,23 +240,25 @@ class LipmAgent:
             if t_rem > cfg.freeze:
                 p0 = st.foot_x * c
                 plan = lipm.plan_footholds(np.array([pos[0], vel[0]]), p0, t_rem, v_des,
-                                           self.w, cfg.mpc)
+                                           self.w, cfg.mpc, st.dist)
                 st.footholds = plan
                 st.target_x = float(plan[0] / c)
             sw = 1 - st.stance
             body = int(mc.foot_body_ids[sw])
-            jf, _ = tsc.foot_jac(m, d, body)
+            jf, jf_dq = tsc.foot_jac(m, d, body)
             ah = mc.leg_length - mc.thigh_length - mc.shank_length  # ankle height (m)
             (x_ref, xd_ref, xdd_ref), (z_ref, zd_ref, zdd_ref) = self._swing_ref(st, ah)
             vf = jf @ d.qvel
             foot_pitch = (d.qpos[robot.Q_PITCH] - d.qpos[robot.Q_LEG[sw][0]]
                           + d.qpos[robot.Q_LEG[sw][1]] - d.qpos[robot.Q_LEG[sw][2]])
+            kp, kd = cfg.kp_swing, cfg.kd_swing
             acc_sw = np.array([
-                xdd_ref + cfg.kp_swing * (x_ref - d.xpos[body, 0]) + cfg.kd_swing * (xd_ref - vf[0]),
-                zdd_ref + cfg.kp_swing * (z_ref - d.xpos[body, 2]) + cfg.kd_swing * (zd_ref - vf[1]),
-                cfg.kp_swing * (0.0 - foot_pitch) - cfg.kd_swing * vf[2],
+                xdd_ref + kp * (x_ref - d.xpos[body, 0]) + kd * (xd_ref - vf[0]),
+                zdd_ref + kp * (z_ref - d.xpos[body, 2]) + kd * (zd_ref - vf[1]),
+                kp * (0.0 - foot_pitch) - kd * vf[2],
             ])
-            tasks.append(tsc.Task(jf, acc_sw, cfg.w_swing))
+            tasks.append(tsc.Task(jf, acc_sw - jf_dq,
+                                  np.array([cfg.w_swing, cfg.w_swing_z, cfg.w_swing_z])))
         # --- posture (null space regulariser on the leg joints) ---
         jq = np.zeros((6, m.nv))
         jq[np.arange(6), self.dofs] = 1.0

@@ -36,11 +36,11 @@ G = 9.81
 class MPCConfig:
     """Foot-placement MPC settings (SI units)."""
 
-    step_time: float = 0.4  # s: fixed step time T
+    step_time: float = 0.45  # s: fixed step time T
     horizon: int = 3  # N future footholds
     q_pos: float = 0.0  # 1/m^2: weight on x - x*_k (x*_k = x now + v_des t_k); 0 = velocity only
     q_vel: float = 1.0  # s^2/m^2: weight on touchdown velocity error
-    r_step: float = 0.05  # 1/m^2: weight on (p_k - p_{k-1} - L)
+    r_step: float = 5.0  # 1/m^2: weight on (p_k - p_{k-1} - L)
     step_ref: bool = True  # L = v_des T (True) or 0 (the paper's literal form)
     step_min: float = -0.15  # m: shortest (most backward) step
     step_max: float = 0.45  # m: longest step (kinematic reach of the bent-knee legs)
@@ -79,19 +79,22 @@ def nominal_touchdown_velocity(v_des: float, step_time: float, w: float) -> floa
 
 
 def prediction(s0: np.ndarray, p0: float, t_rem: float, step_time: float, n: int,
-               w: float) -> tuple[np.ndarray, np.ndarray]:
+               w: float, disturbance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Stacked touchdown states S_2..S_{N+1} as ``c + G p`` with p = (p_1..p_N).
 
     Returns ``c`` (N, 2) and ``g`` (N, 2, N). ``t_rem`` (s) is the time left in the current step.
+    ``disturbance`` (2,) [m, m/s] is added to every full step's transition (its share
+    ``t_rem / T`` to the current one): the offset-free MPC's estimate of what the LIPM misses.
     """
+    dist = np.zeros(2) if disturbance is None else np.asarray(disturbance, dtype=np.float64)
     a0, b0 = lipm_matrices(t_rem, w)
     a, b = lipm_matrices(step_time, w)
-    s1 = a0 @ np.asarray(s0, dtype=np.float64) + b0 * p0
+    s1 = a0 @ np.asarray(s0, dtype=np.float64) + b0 * p0 + dist * (t_rem / step_time)
     c = np.zeros((n, 2))
     g = np.zeros((n, 2, n))
     cur_c, cur_g = s1, np.zeros((2, n))
     for k in range(n):
-        cur_c = a @ cur_c
+        cur_c = a @ cur_c + dist
         cur_g = a @ cur_g
         cur_g[:, k] += b
         c[k], g[k] = cur_c, cur_g
@@ -99,15 +102,16 @@ def prediction(s0: np.ndarray, p0: float, t_rem: float, step_time: float, n: int
 
 
 def plan_footholds(s0: np.ndarray, p0: float, t_rem: float, v_des: float, w: float,
-                   cfg: MPCConfig = MPCConfig()) -> np.ndarray:
+                   cfg: MPCConfig = MPCConfig(),
+                   disturbance: np.ndarray | None = None) -> np.ndarray:
     """Solve the N-step foot-placement QP (OSQP): footholds p_1..p_N (m, gravity frame).
 
     ``s0`` = [x (m), xdot (m/s)] now, ``p0`` the current support (m), ``t_rem`` (s) left in
-    this step, ``v_des`` (m/s) the commanded speed.
+    this step, ``v_des`` (m/s) the commanded speed, ``disturbance`` see :func:`prediction`.
     """
     n, T = cfg.horizon, cfg.step_time
     t_rem = float(max(t_rem, 0.0))
-    c, g = prediction(s0, p0, t_rem, T, n, w)
+    c, g = prediction(s0, p0, t_rem, T, n, w, disturbance)
     v_star = nominal_touchdown_velocity(v_des, T, w)
     t_k = t_rem + T * (np.arange(n) + 1.0)
     x_star = s0[0] + v_des * t_k

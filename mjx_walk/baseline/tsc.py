@@ -34,7 +34,7 @@ class TSCConfig:
 
     mu: float = 0.7  # friction coefficient used by the controller (the floor has 1.0)
     f_min: float = 0.0  # N: least normal force per contact point
-    cop_margin: float = 0.01  # m: CoP kept this far inside the heel-toe segment
+    cop_margin: float = 0.015  # m: CoP kept this far inside the heel-toe segment
     contact_damping: float = 20.0  # 1/s: k_c, stance-foot velocity feedback in the no-slip row
     reg_qdd: float = 1e-4  # regulariser on qddot (1/(rad/s^2)^2)
     reg_tau: float = 1e-5  # regulariser on tau (1/(N m)^2)
@@ -43,11 +43,12 @@ class TSCConfig:
 
 
 class Task(NamedTuple):
-    """One task: rows ``jac`` (k, nv) whose acceleration should be ``acc`` (k,), weight ``w``."""
+    """One task: rows ``jac`` (k, nv) whose acceleration should be ``acc`` (k,), with weight
+    ``weight`` (a float or one per row)."""
 
     jac: np.ndarray
     acc: np.ndarray
-    weight: float
+    weight: float | np.ndarray
 
 
 class TSCResult(NamedTuple):
@@ -97,6 +98,23 @@ def foot_jac(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> tuple[np.ndarray
     jac = np.vstack([jp[[0, 2]], jr[[1]]])
     jdot = np.vstack([jpd[[0, 2]], jrd[[1]]])
     return jac, jdot @ d.qvel
+
+
+def com_jac(m: mujoco.MjModel, d: mujoco.MjData, root: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Sagittal (x, z) Jacobian (2, nv) of the CoM of the subtree at ``root`` and its
+    ``Jdot qdot`` (2,), the mass-weighted sum over the bodies' ``mj_jacDot`` at their CoMs."""
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacSubtreeCom(m, d, jac, root)
+    jdq = np.zeros(3)
+    jpd = np.zeros((3, m.nv))
+    mass = 0.0
+    for b in range(root, m.nbody):
+        if m.body_rootid[b] != m.body_rootid[root]:
+            continue
+        mujoco.mj_jacDot(m, d, jpd, None, d.xipos[b], b)
+        jdq += m.body_mass[b] * (jpd @ d.qvel)
+        mass += m.body_mass[b]
+    return jac[[0, 2]], (jdq / mass)[[0, 2]]
 
 
 def actuated_dofs(m: mujoco.MjModel) -> np.ndarray:
@@ -177,8 +195,9 @@ def solve(m: mujoco.MjModel, d: mujoco.MjData, tasks: list[Task], stance_bodies:
     p_mat = np.zeros((nx, nx))
     q_vec = np.zeros(nx)
     for t in tasks:
-        p_mat[iq, iq] += t.weight * t.jac.T @ t.jac
-        q_vec[iq] -= t.weight * t.jac.T @ t.acc
+        w = np.broadcast_to(np.asarray(t.weight, dtype=np.float64), t.acc.shape)
+        p_mat[iq, iq] += t.jac.T @ (w[:, None] * t.jac)
+        q_vec[iq] -= t.jac.T @ (w * t.acc)
     p_mat[iq, iq] += cfg.reg_qdd * np.eye(nv)
     p_mat[it, it] += cfg.reg_tau * np.eye(nu)
     p_mat[ifr, ifr] += cfg.reg_force * np.eye(nf)
