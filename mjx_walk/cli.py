@@ -291,8 +291,9 @@ def cmd_train_es(a) -> int:
         cfg["generations"] = a.generations
     if a.time_budget is not None:
         _finite("time-budget", a.time_budget, 1.0, 1e7)
+    base = _load(a.base)[0] if a.base else None
     r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
-                    time_budget_s=a.time_budget)
+                    time_budget_s=a.time_budget, base=base)
     print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
     return 0
 
@@ -411,6 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--generations", type=int, default=None)
             p.add_argument("--time-budget", type=float, default=None,
                            help="stop after this many seconds (resume later)")
+            p.add_argument("--base", default=None,
+                           help="policy .npz to start from (default: hand-set defaults)")
         p.set_defaults(fn=fn)
 
     p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")

@@ -204,8 +204,6 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     steps_per_gen = int(cfg["popsize"]) * prob.n_env * prob.steps_per_episode
     t_call = time.perf_counter()
     for g in range(start_gen, gens):
-        if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
-            break
         kg = jax.random.fold_in(key, g)
         k_ask, k_tell = jax.random.split(kg)
         z, state = ask(k_ask, state, hp)
@@ -233,6 +231,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
         if pbar is not None:
             pbar.set_postfix(best=f"{best_f:.3f}", mean=f"{fit_np.mean():.3f}")
             pbar.update(1)
+        if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
+            break  # clean stop after a checkpoint; --resume continues from here
     if pbar is not None:
         pbar.close()
     mngr.close()

@@ -1,0 +1,71 @@
+"""The command line: JSON keys of replay, bad input exits 2 with one line, grid on 2 x 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mjx_walk import cli
+
+REPLAY_KEYS = {"speed_cmd", "slope_deg", "duration_s", "backend", "controller", "policy", "fell",
+               "fall_time_s", "steps", "touchdown_times_s", "footholds_x", "step_speeds",
+               "mean_speed", "steps_to_speed", "push", "cost_of_transport",
+               "mean_stance_knee_deg", "sim_s", "wall_s"}
+
+
+def test_replay_json_plot_snapshots(tmp_path):
+    out = tmp_path / "r.json"
+    rc = cli.main(["replay", "--duration", "6", "--speed", "1.0", "--push=-60,0.2,3",
+                   "--json", str(out), "--plot", str(tmp_path / "p.png"),
+                   "--snapshots", str(tmp_path / "s.png")])
+    assert rc == 0
+    r = json.loads(out.read_text())
+    assert REPLAY_KEYS <= set(r)
+    assert r["backend"] == "cpu" and r["push"]["force_n"] == -60.0
+    assert set(r["push"]) >= {"force_n", "duration_s", "start_s", "peak_speed", "recovery_steps"}
+    assert len(r["touchdown_times_s"]) == r["steps"] == len(r["footholds_x"])
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    assert (tmp_path / "s.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["replay", "--speed", "nan"], "finite"),
+    (["replay", "--speed", "9"], "--speed must be in"),
+    (["replay", "--slope", "45"], "--slope must be in"),
+    (["replay", "--push", "100,0.2"], "--push must be"),
+    (["replay", "--backend", "gpu"], "invalid choice"),
+    (["replay", "--policy", "/nonexistent.npz"], "does not exist"),
+    (["replay", "--bogus"], "unrecognized arguments"),
+    (["grid", "--speeds", "1:0:0.1"], "START <= STOP"),
+    (["train-es", "--out", "x", "--config", "/nonexistent.json"], "--config"),
+])
+def test_bad_input_exit_2_one_line(args, msg):
+    p = subprocess.run([sys.executable, "-m", "mjx_walk.cli", *args], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2
+    lines = [ln for ln in p.stderr.strip().splitlines() if "warp" not in ln]
+    assert len(lines) == 1 and msg in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_malformed_policy_file(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"PK\x03\x04garbage")
+    p = subprocess.run([sys.executable, "-m", "mjx_walk.cli", "replay", "--policy", str(bad)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "not a valid .npz" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_grid_2x2_cpu(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    rc = cli.main(["grid", "--backend", "cpu", "--workers", "2", "--speeds", "0.8:1.2:0.4",
+                   "--slopes=-5:0:5", "--duration", "3", "--json", str(out), "--plot",
+                   str(tmp_path / "g.png")])
+    assert rc == 0
+    cells = json.loads(out.read_text())
+    assert len(cells) == 4
+    assert {(c["speed_cmd"], c["slope_deg"]) for c in cells} == {
+        (0.8, -5.0), (0.8, 0.0), (1.2, -5.0), (1.2, 0.0)}
+    assert "cells walk within 10 %" in capsys.readouterr().out
+    assert (tmp_path / "g.png").stat().st_size > 1000

@@ -1,0 +1,98 @@
+"""The descriptive controller walks, and it is one source for numpy and jax.numpy."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_walk import controller, descriptors, episode, rollout, scenario
+from mjx_walk import params as P
+
+
+def test_walks_20s_flat_cpu(runner, default_params):
+    s, acc, _ = runner.run(default_params, scenario.make(1.0, 0.0, None, "rest"), 20.0)
+    assert not bool(s["fell"])
+    assert float(s["distance"]) > 12.0
+    assert int(s["steps"]) > 30
+    assert float(s["mean_stance_knee_deg"]) < 15.0
+
+
+@pytest.mark.parametrize("speed", [1.0])
+def test_mjx_and_cpu_replays_agree(runner, default_params, speed):
+    scn = scenario.make(speed, 0.0, None, "walking")
+    c, _, _ = runner.run(default_params, scn, 10.0)
+    m, _, _ = rollout.replay(default_params, scn, 10.0)
+    assert not bool(c["fell"]) and not bool(m["fell"])
+    assert abs(float(m["mean_speed"]) - float(c["mean_speed"])) <= 0.05 * float(c["mean_speed"])
+    assert abs(int(m["steps"]) - int(c["steps"])) <= 2
+
+
+def _mid_walk_data(runner, default_params, seconds=1.3):
+    m, d, mc = runner.m, runner.d, runner.mc
+    scn = scenario.make(1.0, 3.0, None, "walking")
+    runner.run(default_params, scn, seconds)
+    return m, d, mc, scn
+
+
+def test_same_torques_numpy_and_jax(runner, default_params):
+    m, d, mc, scn = _mid_walk_data(runner, default_params)
+    obs = descriptors.observe(np, mc, d)
+    cs, _ = episode.start(np, default_params, mc, d, scn, 5.0)
+    cs = cs._replace(stance=np.asarray(1), t_step=np.asarray(0.2), foot_x=obs.ankle[1, 0] - 0.05)
+    dt = 0.004
+    u_np, cs_np, _ = controller.step(np, default_params, cs, obs, scn.speed, scn.slope, dt, 30.0)
+
+    pj = {k: jnp.asarray(v) for k, v in default_params.items()}
+    obs_j = descriptors.Obs(*[jnp.asarray(x) for x in obs])
+    cs_j = controller.CtrlState(*[jnp.asarray(x) for x in cs])
+    u_j, cs_j2, _ = jax.jit(lambda p, c, o: controller.step(
+        jnp, p, c, o, jnp.asarray(1.0), jnp.deg2rad(3.0), dt, 30.0))(pj, cs_j, obs_j)
+    np.testing.assert_allclose(np.asarray(u_j), u_np, rtol=2e-4, atol=2e-3)
+    for a, b in zip(cs_np, cs_j2, strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-4)
+    assert np.all(np.abs(u_np) <= np.array(controller.TORQUE_LIMIT * 2) + 1e-9)
+
+
+def test_descriptors_same_in_mjx(runner, default_params):
+    from mujoco import mjx
+
+    m, d, mc, _ = _mid_walk_data(runner, default_params, 0.7)
+    mujoco.mj_forward(m, d)
+    o_np = descriptors.observe(np, mc, d)
+    dx = mjx.forward(mjx.put_model(m), mjx.put_data(m, d))
+    o_j = descriptors.observe(jnp, mc, dx)
+    for a, b in zip(o_np, o_j, strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=2e-4)
+    # CoM velocity from cvel equals the finite difference of the CoM
+    c0 = d.subtree_com[mc.torso_body_id].copy()
+    v = o_np.com_vel
+    d2 = mujoco.MjData(m)
+    d2.qpos[:] = d.qpos + 1e-6 * d.qvel
+    mujoco.mj_forward(m, d2)
+    fd = (d2.subtree_com[mc.torso_body_id] - c0) / 1e-6
+    np.testing.assert_allclose([fd[0], fd[2]], v, atol=1e-4)
+
+
+def test_ip_decision_deadbeat_in_ip_model(default_params):
+    """Analytic foot placement (fp_gain 1): in the IP model a disturbed omega returns to omega*."""
+    from mjx_walk import ip
+
+    p = dict(default_params, fp_gain=np.array(1.0))
+    leg, mass, v = np.array(0.88), 30.0, np.array(1.0)
+    th_s, w_s, p_s = controller.nominal(np, p, v, np.array(0.0), leg, mass)
+    w = 1.3 * w_s
+    for _ in range(3):
+        th, push = controller.ip_decision(np, p, np.array(w), v, np.array(0.0), leg, mass)
+        w, ok = ip.step_map(w, th, push, leg=float(leg), mass=mass)
+        assert ok
+    assert abs(w - w_s) < 0.05 * w_s
+
+
+def test_parameter_vector_round_trip(default_params):
+    flat = P.flatten(default_params)
+    back = P.unflatten(np, flat, default_params)
+    for k in P.NAMES:
+        np.testing.assert_array_equal(back[k], default_params[k])
+    lo, hi = P.flat_bounds()
+    assert np.all(lo <= flat) and np.all(flat <= hi)

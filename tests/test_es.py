@@ -1,0 +1,126 @@
+"""ES over the grid: improves, resumes exactly; fitness terms; forward-mode gradient."""
+
+import csv
+import copy
+
+import numpy as np
+import pytest
+
+from mjx_walk.optim import es
+from mjx_walk.optim import fitness as F
+
+# Tiny: 2 cells, 1.5 s episodes, population 6; the starting point is deliberately detuned (a
+# deeply bent stance knee, ~29 deg, which the fitness penalises beyond 15 deg) so the untrained
+# policy scores badly and ES has something to find.
+CFG = dict(es.PRESETS["quick"], popsize=6, generations=6, duration=1.5, speeds=[0.8, 1.2],
+           sigma=2.0, tune=["st_knee", "torso_pd"])
+
+
+def _detuned(default_params):
+    p = dict(default_params)
+    p["st_knee"] = np.array([0.5, 0.0, 0.0, 0.0, 0.0])
+    return p
+
+
+@pytest.fixture(scope="module")
+def es_run(tmp_path_factory, default_params):
+    out = tmp_path_factory.mktemp("es")
+    r = es.train_es(out / "full", config=copy.deepcopy(CFG), seed=1, progress=False,
+                    base=_detuned(default_params))
+    return out, r
+
+
+def test_es_improves_fitness(es_run):
+    _, r = es_run
+    rows = r["rows"]
+    first, best = float(rows[0]["fitness_mean"]), float(r["fitness_best"])
+    assert best > first + 0.25, (first, best)
+    assert float(rows[-1]["term_knee"]) > float(rows[0]["term_knee"])
+    assert len(rows) == CFG["generations"]
+
+
+def test_kill_and_resume_is_identical(es_run, default_params, tmp_path):
+    """SIGKILL a train-es process mid-run, resume it: the result equals the uninterrupted run."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out, full = es_run
+    part = tmp_path / "part"
+    base = _detuned(default_params)
+    cfg_file = tmp_path / "cfg.json"
+    cfg_file.write_text(json.dumps(dict(copy.deepcopy(CFG), base="quick")))
+    base_file = tmp_path / "base.npz"
+    from mjx_walk import policy_io
+
+    policy_io.save_policy(base_file, base)
+    cmd = [sys.executable, "-m", "mjx_walk.cli", "train-es", "--config", str(cfg_file),
+           "--seed", "1", "--out", str(part), "--base", str(base_file)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while time.time() - t0 < 300:
+        if (part / "metrics.csv").exists():
+            with open(part / "metrics.csv") as f:
+                if len(list(csv.DictReader(f))) >= 2:
+                    break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    with open(part / "metrics.csv") as f:
+        n_done = len(list(csv.DictReader(f)))
+    assert 2 <= n_done < CFG["generations"]
+    r = es.train_es(part, config=es.resolve_config(str(cfg_file)), seed=1, progress=False,
+                    base=base, resume=True)
+    assert r["fitness_best"] == full["fitness_best"]
+    for a, b in zip(full["rows"], r["rows"], strict=True):
+        assert float(a["fitness_best"]) == float(b["fitness_best"])
+        assert float(a["fitness_mean"]) == float(b["fitness_mean"])
+    policy_io.load_policy(part / "policy.npz")
+    assert (part / "config.json").exists()
+
+
+def test_resume_rejects_other_config(es_run, default_params):
+    out, _ = es_run
+    cfg = dict(CFG, popsize=8)
+    with pytest.raises(ValueError, match="differ"):
+        es.train_es(out / "full", config=cfg, seed=1, progress=False, resume=True)
+
+
+def test_fitness_terms_and_weights():
+    s = {"fell": np.array([False, True]), "fall_time_s": np.array([-1.0, 2.0]),
+         "mean_speed": np.array([0.9, 0.0]), "cost_of_transport": np.array([0.5, 9.0]),
+         "mean_stance_knee_deg": np.array([10.0, 30.0]), "torque_use": np.array([0.1, 0.2])}
+    t = F.terms(s, np.array([1.0, 1.0]), duration=4.0)
+    np.testing.assert_allclose(t["survival"], [1.0, 0.5])
+    np.testing.assert_allclose(t["speed"], [0.9, -1.0])
+    np.testing.assert_allclose(t["cot"], [-0.5, -2.0])
+    np.testing.assert_allclose(t["knee"], [0.0, -1.0])
+    total, means = F.aggregate(t, {"survival": 2.0, "speed": 1.0})
+    np.testing.assert_allclose(total, 2.0 * 0.75 + 1.0 * (-0.05))
+    np.testing.assert_allclose(means["torque"], -0.15)
+
+
+def test_forward_mode_gradient_matches_finite_differences(default_params):
+    from mjx_walk.optim import grad
+
+    cfg = dict(CFG, popsize=2, duration=0.3, speeds=[1.0], start=["walking"],
+               weights={"speed": 1.0, "torque": 1.0, "cot": 1.0},
+               tune=["torso", "st_knee", "vel_gain"])
+    prob = es.Problem(cfg, default_params)
+    rng = np.random.default_rng(0)
+    z = 0.05 * rng.standard_normal(prob.x0.size)
+    v = rng.standard_normal(prob.x0.size)
+    v /= np.linalg.norm(v)
+    f0, dv = grad.directional(prob, z, v)
+    import jax
+    import jax.numpy as jnp
+
+    f = jax.jit(grad.objective(prob))
+    eps = 0.02
+    fd = (float(f(jnp.asarray(z + eps * v, jnp.float32)))
+          - float(f(jnp.asarray(z - eps * v, jnp.float32)))) / (2 * eps)
+    assert abs(dv) > 1e-4
+    np.testing.assert_allclose(dv, fd, rtol=0.1, atol=2e-3)

@@ -1,0 +1,63 @@
+"""Metric definitions on synthetic trajectories."""
+
+import numpy as np
+
+from mjx_walk import metrics
+
+
+def _acc(td_times, td_com, com_x0=0.0, duration=10.0, work=0.0, fell=False, fall_time=-1.0):
+    a = metrics.init(np, np.float64(com_x0), duration)
+    n = len(td_times)
+    tt = np.zeros(metrics.MAX_STEPS)
+    tc = np.zeros(metrics.MAX_STEPS)
+    tt[:n], tc[:n] = td_times, td_com
+    return a._replace(n_td=np.asarray(n), td_time=tt, td_com=tc, td_foot=tc,
+                      com_x=np.float64(td_com[-1]), t=np.float64(duration), work=np.float64(work),
+                      fell=np.asarray(fell), fall_time=np.float64(fall_time),
+                      com_mark=np.float64(td_com[-1] - 5.0 * 0.65))
+
+
+def test_steps_to_speed_and_recovery():
+    # step speeds: 0.2, 0.4, 0.6, 0.65, 0.65, 0.65, (push) 1.2, 0.9, 0.66, 0.64, 0.65, 0.65
+    speeds = [0.2, 0.4, 0.6, 0.65, 0.65, 0.65, 1.2, 0.9, 0.66, 0.64, 0.65, 0.65]
+    t = np.arange(1, len(speeds) + 1) * 0.5
+    x = np.cumsum(np.array(speeds) * 0.5)
+    acc = _acc(t, x)
+    v, valid = metrics.step_speeds(np, acc)
+    np.testing.assert_allclose(v[: len(speeds)], speeds)
+    s = metrics.summarize(np, acc, speed_cmd=0.65, push_start=3.1, push_force=100.0,
+                          total_mass=30.0)
+    # 0.6 is within 10 % of 0.65: first run of three in-band steps starts at step 2
+    assert int(s["steps_to_speed"]) == 2
+    # push starts at 3.1 s: first step ending after it is index 6 (t = 3.5); back in band from 8
+    assert int(s["recovery_steps"]) == 2
+
+
+def test_never_reaches_speed():
+    t = np.arange(1, 8) * 0.5
+    x = np.cumsum(np.full(7, 0.3) * 0.5)
+    s = metrics.summarize(np, _acc(t, x), speed_cmd=0.65, push_start=1e9, push_force=0.0,
+                          total_mass=30.0)
+    assert int(s["steps_to_speed"]) == -1
+    assert int(s["recovery_steps"]) == -1
+
+
+def test_cost_of_transport():
+    t = np.array([1.0, 2.0])
+    x = np.array([1.0, 2.0])
+    s = metrics.summarize(np, _acc(t, x, work=58.86), speed_cmd=1.0, push_start=1e9,
+                          push_force=0.0, total_mass=30.0)
+    np.testing.assert_allclose(s["cost_of_transport"], 58.86 / (30 * 9.81 * 2.0))
+
+
+def test_update_accumulates_and_freezes_after_fall():
+    a = metrics.init(np, np.float64(0.0), 2.0)
+    kw = dict(dt=0.1, v_fw=1.0, foothold=0.3, ctrl=np.ones(6) * 10, qd_act=np.ones(6),
+              stance_knee=0.1, flight=False, push_start=1e9)
+    a = metrics.update(np, a, t=0.1, com_x=0.1, fell_now=False, touchdown=True, **kw)
+    a = metrics.update(np, a, t=0.2, com_x=0.2, fell_now=True, touchdown=True, **kw)
+    a = metrics.update(np, a, t=0.3, com_x=0.3, fell_now=False, touchdown=True, **kw)
+    assert int(a.n_td) == 1 and bool(a.fell)
+    np.testing.assert_allclose(a.fall_time, 0.2)
+    np.testing.assert_allclose(a.com_x, 0.1)
+    np.testing.assert_allclose(a.work, 6 * 10 * 1 * 0.1)

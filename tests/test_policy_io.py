@@ -1,0 +1,69 @@
+import io
+import json
+
+import numpy as np
+import pytest
+
+from mjx_walk import params as P
+from mjx_walk import policy_io
+
+
+def test_round_trip(tmp_path, default_params):
+    path = tmp_path / "p.npz"
+    policy_io.save_policy(path, default_params, {"optimiser": "test", "seed": 3})
+    with np.load(path, allow_pickle=False) as z:
+        assert str(z["format"]) == "mjx_walk.policy/1"
+        assert str(z["controller"]) == "descriptive"
+    params, meta, kind = policy_io.load_policy(path)
+    assert kind == "descriptive" and meta["seed"] == 3 and "model_hash" in meta
+    for k in P.NAMES:
+        np.testing.assert_array_equal(params[k], default_params[k])
+
+
+def _write(path, arrays):
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    path.write_bytes(buf.getvalue())
+
+
+def _good(default_params):
+    return dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
+                meta_json=np.array(json.dumps({})), **default_params)
+
+
+@pytest.mark.parametrize("mutate,msg", [
+    (lambda a: a.pop("format"), "lacks 'format'"),
+    (lambda a: a.update(format=np.array("other/2")), "has format"),
+    (lambda a: a.update(controller=np.array("neural9")), "unknown controller"),
+    (lambda a: a.update(meta_json=np.array("{not json")), "meta_json is not JSON"),
+    (lambda a: a.pop("torso"), "missing parameter 'torso'"),
+    (lambda a: a.update(torso=np.zeros(3)), "has shape"),
+    (lambda a: a.update(fp_gain=np.array(np.nan)), "non-finite"),
+    (lambda a: a.update(extra=np.zeros(2)), "unknown parameter 'extra'"),
+])
+def test_validation_errors(tmp_path, default_params, mutate, msg):
+    arrays = _good(default_params)
+    mutate(arrays)
+    path = tmp_path / "bad.npz"
+    _write(path, arrays)
+    with pytest.raises(policy_io.PolicyError, match=msg):
+        policy_io.load_policy(path)
+
+
+def test_not_an_npz_and_missing(tmp_path):
+    bad = tmp_path / "x.npz"
+    bad.write_text("hello")
+    with pytest.raises(policy_io.PolicyError, match="not a valid .npz"):
+        policy_io.load_policy(bad)
+    with pytest.raises(policy_io.PolicyError, match="does not exist"):
+        policy_io.load_policy(tmp_path / "nope.npz")
+
+
+def test_atomic_write_keeps_old_file_on_failure(tmp_path, default_params):
+    path = tmp_path / "p.npz"
+    policy_io.save_policy(path, default_params)
+    before = path.read_bytes()
+    with pytest.raises(policy_io.PolicyError):
+        policy_io.save_policy(path, dict(default_params, torso=np.full(5, np.inf)))
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["p.npz"]
