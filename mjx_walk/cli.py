@@ -308,6 +308,16 @@ def cmd_train_ip(a) -> int:
         except (OSError, json.JSONDecodeError) as e:
             raise UsageError(f"--config: cannot read {a.config!r}: {e}") from None
     rep = ip_rl.train_ip(a.out, config=cfg, seed=a.seed, resume=a.resume, quick=a.quick)
+    # The learned tables in the controller's foot-placement slot: a full descriptive policy.
+    from mjx_walk.policy_io import save_policy
+
+    base, meta, _ = _load(a.base or str(DEFAULT_POLICY))
+    with np.load(Path(a.out) / "ip_tables.npz", allow_pickle=False) as z:
+        base = dict(base, ip_theta_table=z["theta_table"], ip_push_table=z["push_table"],
+                    ip_mode=np.array(1.0))
+    save_policy(Path(a.out) / "policy.npz", base,
+                dict(meta, optimiser="brax PPO on the IP MDP (foot-placement tables)",
+                     seed=a.seed, fitness=rep.get("rl_return")))
     print(json.dumps({k: rep[k] for k in rep if isinstance(rep[k], (int, float, str))}))
     return 0
 
@@ -408,12 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", required=True)
         p.add_argument("--resume", action="store_true")
         p.add_argument("--quick", action="store_true")
+        p.add_argument("--base", default=None,
+                       help="policy .npz to start from (default: the shipped policy)")
         if name == "train-es":
             p.add_argument("--generations", type=int, default=None)
             p.add_argument("--time-budget", type=float, default=None,
                            help="stop after this many seconds (resume later)")
-            p.add_argument("--base", default=None,
-                           help="policy .npz to start from (default: hand-set defaults)")
         p.set_defaults(fn=fn)
 
     p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")

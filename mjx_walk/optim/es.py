@@ -37,14 +37,14 @@ PRESETS: dict[str, dict] = {
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
         "seeds": 2, "push_force": [0.0, 60.0], "push_start": 4.0, "push_duration": 0.2,
         "start": ["walking", "rest"], "duration": 8.0, "weights": F.DEFAULT_WEIGHTS,
-        "tune": list(P.TUNABLE),
+        "tune": list(P.TUNABLE), "devices": 0,
     },
     # A few minutes on a 2-core CPU.
     "quick": {
         "strategy": "CMA_ES", "popsize": 8, "generations": 4, "sigma": 0.3,
         "speeds": [0.6, 1.2], "slopes_deg": [0.0], "seeds": 1, "push_force": [0.0],
         "push_start": 3.0, "push_duration": 0.2, "start": "walking", "duration": 2.0,
-        "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE),
+        "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
     },
 }
 
@@ -89,6 +89,22 @@ def grid_of(cfg: dict) -> scenario.Grid:
                          start=tuple(np.atleast_1d(cfg["start"]).tolist()))
 
 
+def population_sharding(n_devices: int | None = None):
+    """A ``NamedSharding`` that splits the population axis over a 1-D mesh of devices.
+
+    With several GPUs (or hosts, after ``jax.distributed.initialize()``) the candidates of one
+    generation are spread over ``jax.devices()``; each device simulates its slice of candidates
+    x all cells x seeds. None when there is only one device.
+    """
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devs = jax.devices()[: n_devices or None]
+    if len(devs) < 2:
+        return None
+    mesh = Mesh(np.asarray(devs), ("pop",))
+    return NamedSharding(mesh, PartitionSpec("pop", None))
+
+
 class Problem:
     """Maps normalised vectors z (P, D) to fitness (P,) with one batched MJX call."""
 
@@ -120,6 +136,15 @@ class Problem:
         lead = z.shape[:-1]
         return {k: (v if k in self.names else xp.broadcast_to(v, lead + np.shape(v)))
                 for k, v in out.items()}
+
+    def sharded_evaluate(self, sharding=None):
+        """``jit(evaluate)``, with the population axis of z split over ``sharding``'s devices
+        (P must be a multiple of the device count). Results equal one device's up to float
+        reassociation: candidates are independent, so nothing is reduced across devices."""
+        if sharding is None:
+            return jax.jit(self.evaluate)
+        out = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec("pop"))
+        return jax.jit(self.evaluate, in_shardings=(sharding,), out_shardings=(out, out))
 
     def evaluate(self, z):
         """(fitness (P,), per-term means dict of (P,)) for z of shape (P, D), on device."""
@@ -174,7 +199,10 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     es, hp = make_strategy(cfg, prob.x0.size)
     key = jax.random.key(seed)
     state = es.init(jax.random.fold_in(key, 10**6), jnp.zeros(prob.x0.size), hp)
-    eval_fn = jax.jit(prob.evaluate)
+    sharding = population_sharding(cfg.get("devices"))
+    if sharding is not None and int(cfg["popsize"]) % len(sharding.mesh.devices.flat):
+        raise ValueError("popsize must be a multiple of the device count to shard it")
+    eval_fn = prob.sharded_evaluate(sharding)
     ask = jax.jit(es.ask)
     tell = jax.jit(es.tell)
 
