@@ -80,7 +80,7 @@ def _out_path(p: str | None) -> Path | None:
     return path
 
 
-# ---- replay ---------------------------------------------------------------------------------------
+# ---- replay --------------------------------------------------------------------------------------
 def _replay(a) -> dict:
     from mjx_walk import metrics, scenario
 
@@ -203,7 +203,7 @@ def cmd_demo(a) -> int:
     return 0
 
 
-# ---- grid -----------------------------------------------------------------------------------------
+# ---- grid ----------------------------------------------------------------------------------------
 def _grid_cell_cpu(job):
     from mjx_walk import cpu, metrics
 
@@ -368,7 +368,7 @@ def cmd_bench(a) -> int:
     return 0
 
 
-# ---- parser ---------------------------------------------------------------------------------------
+# ---- parser --------------------------------------------------------------------------------------
 def _scenario_flags(p):
     p.add_argument("--speed", type=float, default=0.65, help="commanded speed, m/s")
     p.add_argument("--slope", type=float, default=0.0, help="ground slope, deg (+ uphill)")

@@ -139,7 +139,6 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     # A touchdown needs the swing foot ahead of the stance foot: a trailing toe scuff is no step.
     touchdown = sw_contact & (cs.t_step > p["min_swing"]) & (ax_sw0 > cs.foot_x + MIN_STEP)
     st = xp.where(touchdown, sw0, st0)
-    sw = 1 - st
     t_step = xp.where(touchdown, 0.0, cs.t_step + dt)
     foot_x = xp.where(touchdown, ax_sw0, cs.foot_x)
     mid_done = cs.mid_done & ~touchdown

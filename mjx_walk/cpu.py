@@ -84,7 +84,8 @@ class Runner:
                                  d.qvel[ACT_QVEL], diverged=not finite)
             if rec is not None:
                 from mjx_walk.descriptors import forward_speed
-                rec.append(((i + 1) * dt, obs.com.copy(), float(obs.pitch), float(forward_speed(np, obs, scn.slope)),
+                v_fw = float(forward_speed(np, obs, scn.slope))
+                rec.append(((i + 1) * dt, obs.com.copy(), float(obs.pitch), v_fw,
                             d.xpos.copy(), d.geom_xpos[mc.foot_geom_ids.reshape(-1)].copy(),
                             int(cs.stance), ctrl.copy()))
                 if render_fn is not None:

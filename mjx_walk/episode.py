@@ -15,13 +15,14 @@ INIT_NOISE = 0.01  # rad / rad/s: per-seed initial-state noise (seed 0 has none)
 LEAN0 = 0.03  # rad: standing start leans the straight legs forward about the ankles
 
 
-def initial_state(scn: Scenario, spec: robot.RobotSpec = robot.RobotSpec()):
+def initial_state(scn: Scenario, spec: robot.RobotSpec | None = None):
     """Initial (qpos, qvel) as numpy arrays for one scenario.
 
     ``rest``: standing still on both flat feet, legs straight and tilted LEAN0 forward.
     ``walking``: the same pose moving at the commanded speed, pivoting about the feet (the torso
     translates; hips and ankles rotate so the feet stay on the floor).
     """
+    spec = spec or robot.RobotSpec()
     qpos = np.zeros(9)
     qvel = np.zeros(9)
     # Upright with respect to gravity: on a slope the torso pitches by the slope and the straight
@@ -30,14 +31,14 @@ def initial_state(scn: Scenario, spec: robot.RobotSpec = robot.RobotSpec()):
     lean = LEAN0 + slope
     qpos[robot.Q_Z] = spec.leg_length * np.cos(lean) - spec.leg_length + 0.001
     qpos[robot.Q_PITCH] = slope
-    for hip, knee, ankle in robot.Q_LEG:
+    for hip, _knee, ankle in robot.Q_LEG:
         qpos[hip] = slope - lean
         qpos[ankle] = lean
     if bool(scn.walking):
         v = float(scn.speed)
         w = v / spec.leg_length
         qvel[robot.Q_X] = v
-        for hip, knee, ankle in robot.Q_LEG:
+        for hip, _knee, ankle in robot.Q_LEG:
             qvel[hip] = -w
             qvel[ankle] = w
     seed = int(scn.seed)

@@ -58,7 +58,7 @@ def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = No
     from mjx_walk.model import model_hash
 
     m = {"model_hash": model_hash(),
-         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
     m.update(meta or {})
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
     buf = io.BytesIO()

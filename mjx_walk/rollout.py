@@ -12,7 +12,7 @@ over policy parameters x scenarios, reduced to per-episode metrics on device.
 from __future__ import annotations
 
 import functools
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp

@@ -53,7 +53,8 @@ def make(
 
 def stack(scenarios: list[Scenario]) -> Scenario:
     """Stack single scenarios into a batch (numpy)."""
-    return Scenario(*[np.stack([np.asarray(getattr(s, f)) for s in scenarios]) for f in Scenario._fields])
+    return Scenario(*[np.stack([np.asarray(getattr(s, f)) for s in scenarios])
+                      for f in Scenario._fields])
 
 
 def index(batch: Scenario, i: int) -> Scenario:

@@ -1,7 +1,7 @@
 """ES over the grid: improves, resumes exactly; fitness terms; forward-mode gradient."""
 
-import csv
 import copy
+import csv
 
 import numpy as np
 import pytest

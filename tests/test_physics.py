@@ -30,7 +30,7 @@ def _cpu_stand(slope_deg, seconds):
     d.qpos[:], d.qvel[:] = q0, v0
     mujoco.mj_forward(m, d)
     traj = []
-    for i in range(int(seconds / m.opt.timestep)):
+    for _ in range(int(seconds / m.opt.timestep)):
         d.ctrl[:] = _pd_stand(d.qpos, d.qvel, q0)
         d.xfrc_applied[:] = episode.external_forces(np, mc, scn, d.time)
         mujoco.mj_step(m, d)

@@ -9,7 +9,7 @@ meaningless across a fall, so refinement uses a smooth subset of the terms and s
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
