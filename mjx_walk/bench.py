@@ -93,12 +93,13 @@ def cpu_runner_throughput(duration: float) -> dict:
 
 
 def run(sizes: list[int], duration: float, *, peers: bool = False,
-        cpu_runner: bool = False, levers: bool = False) -> Iterator[dict]:
+        cpu_runner: bool = False, levers: bool = False,
+        peer_sizes: list[int] | None = None, lever_size: int | None = None) -> Iterator[dict]:
     """Yield one measurement dict per batch size (and per peer / lever when asked)."""
     for b in sizes:
         yield rollout_throughput(b, duration)
     if levers:
-        b = max(sizes)
+        b = lever_size or max(sizes)
         for it, ls in ((1, 4), (2, 4), (4, 8), (8, 16)):
             spec = dataclasses.replace(robot.RobotSpec(), iterations=it, ls_iterations=ls)
             rec = rollout_throughput(b, duration, spec)
@@ -111,5 +112,6 @@ def run(sizes: list[int], duration: float, *, peers: bool = False,
 
         steps = int(round(duration / 0.002))
         xml = robot.build_mjcf()
-        yield from bench_peers.bench_mujoco_rollout(xml, sizes, steps, nthread=os.cpu_count())
-        yield from bench_peers.bench_brax_walker2d(sizes, max(1, steps // 4))
+        ps = peer_sizes or sizes
+        yield from bench_peers.bench_mujoco_rollout(xml, ps, steps, nthread=os.cpu_count())
+        yield from bench_peers.bench_brax_walker2d(ps, max(1, steps // 4))

@@ -362,8 +362,13 @@ def cmd_bench(a) -> int:
     if any(s < 1 for s in sizes):
         raise UsageError("--batch sizes must be >= 1")
     _finite("duration", a.duration, 0.01, 600.0)
+    try:
+        peer_sizes = [int(x) for x in a.peer_batch.split(",")] if a.peer_batch else None
+    except ValueError:
+        raise UsageError(f"--peer-batch must be a comma list of integers, got {a.peer_batch!r}") \
+            from None
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
-                         levers=a.levers):
+                         levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch):
         print(json.dumps(rec), flush=True)
     return 0
 
@@ -439,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peers", action="store_true", help="also mujoco.rollout and Brax walker2d")
     p.add_argument("--cpu-runner", action="store_true", help="also the CPU runner, one thread")
     p.add_argument("--levers", action="store_true", help="also solver-iteration variants")
+    p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
+    p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")
     p.set_defaults(fn=cmd_bench)
     return ap
 
