@@ -19,6 +19,11 @@ SCRIPT = textwrap.dedent("""
     np.testing.assert_allclose(np.asarray(f4), np.asarray(f1), rtol=1e-5, atol=1e-6)
     for k in m1:
         np.testing.assert_allclose(np.asarray(m4[k]), np.asarray(m1[k]), rtol=1e-5, atol=1e-6)
+    # the whole ES loop on the 4-device mesh
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        r = es.train_es(tmp, config=dict(cfg, generations=2), progress=False)
+        assert len(r["rows"]) == 2 and np.isfinite(r["fitness_best"])
     print("OK", np.asarray(f1).tolist())
 """)
 

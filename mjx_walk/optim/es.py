@@ -22,6 +22,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 
 from mjx_walk import params as P
 from mjx_walk import policy_io, rollout, scenario
@@ -234,7 +235,14 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
         kg = jax.random.fold_in(key, g)
         k_ask, k_tell = jax.random.split(kg)
         z, state = ask(k_ask, state, hp)
-        fit, means = eval_fn(z)
+        if sharding is None:
+            fit, means = eval_fn(z)
+        else:  # every process holds the same z; each device simulates its slice of it
+            z_np = np.asarray(z)
+            zg = jax.make_array_from_callback(z_np.shape, sharding, lambda idx: z_np[idx])
+            fit, means = jax.tree_util.tree_map(
+                lambda a: jnp.asarray(multihost_utils.process_allgather(a, tiled=True)),
+                eval_fn(zg))
         fit = jnp.where(jnp.isfinite(fit), fit, -1e6)
         state, _ = tell(k_tell, z, -fit, state, hp)  # evosax minimises
         fit_np = np.asarray(fit)
