@@ -239,7 +239,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
             fit, means = eval_fn(z)
         else:  # every process holds the same z; each device simulates its slice of it
             z_np = np.asarray(z)
-            zg = jax.make_array_from_callback(z_np.shape, sharding, lambda idx: z_np[idx])
+            zg = jax.make_array_from_callback(z_np.shape, sharding, lambda idx, a=z_np: a[idx])
             fit, means = jax.tree_util.tree_map(
                 lambda a: jnp.asarray(multihost_utils.process_allgather(a, tiled=True)),
                 eval_fn(zg))
