@@ -278,7 +278,23 @@ def cmd_grid(a) -> int:
 
 
 # ---- training / export / bench ------------------------------------------------------------------
+def _distributed_init() -> None:
+    """``jax.distributed.initialize`` from MJX_WALK_COORDINATOR / _NUM_PROCESSES / _PROCESS_ID."""
+    import jax
+
+    try:
+        addr = os.environ["MJX_WALK_COORDINATOR"]
+        n = int(os.environ["MJX_WALK_NUM_PROCESSES"])
+        i = int(os.environ["MJX_WALK_PROCESS_ID"])
+    except (KeyError, ValueError) as e:
+        raise UsageError(f"--distributed needs MJX_WALK_COORDINATOR, MJX_WALK_NUM_PROCESSES and "
+                         f"MJX_WALK_PROCESS_ID ({e})") from None
+    jax.distributed.initialize(coordinator_address=addr, num_processes=n, process_id=i)
+
+
 def cmd_train_es(a) -> int:
+    if a.distributed:
+        _distributed_init()
     from mjx_walk.optim import es
 
     try:
@@ -427,6 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="policy .npz to start from (default: the shipped policy)")
         if name == "train-es":
             p.add_argument("--generations", type=int, default=None)
+            p.add_argument("--distributed", action="store_true",
+                           help="multi-host: jax.distributed.initialize from MJX_WALK_* vars")
             p.add_argument("--time-budget", type=float, default=None,
                            help="stop after this many seconds (resume later)")
         p.set_defaults(fn=fn)
