@@ -144,8 +144,12 @@ class _video_renderer:
     def __init__(self, runner, path: Path, fps: int = 50):
         import mujoco
 
+        import warnings
+
         try:
-            self.r = mujoco.Renderer(runner.m, 360, 640)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.r = mujoco.Renderer(runner.m, 360, 640)
         except Exception as e:  # no GL context on this machine
             raise UsageError(f"--video needs an OpenGL backend (set MUJOCO_GL=egl or osmesa): "
                              f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None

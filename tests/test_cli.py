@@ -69,3 +69,14 @@ def test_grid_2x2_cpu(tmp_path, capsys):
         (0.8, -5.0), (0.8, 0.0), (1.2, -5.0), (1.2, 0.0)}
     assert "cells walk within 10 %" in capsys.readouterr().out
     assert (tmp_path / "g.png").stat().st_size > 1000
+
+
+def test_video_without_gl_is_a_clear_message(tmp_path):
+    out = tmp_path / "v.mp4"
+    p = subprocess.run([sys.executable, "-m", "mjx_walk.cli", "replay", "--duration", "0.2",
+                        "--video", str(out)], capture_output=True, text=True, timeout=300)
+    if p.returncode == 0:  # a GL backend exists here: a video (or its frames) was written
+        assert out.exists() or out.with_suffix(".frames.npy").exists()
+    else:
+        lines = [ln for ln in p.stderr.strip().splitlines() if "warp" not in ln]
+        assert p.returncode == 2 and len(lines) == 1 and "OpenGL" in lines[0], p.stderr
