@@ -142,9 +142,9 @@ class _video_renderer:
     """MuJoCo offscreen rendering to MP4 (needs a GL backend and imageio/ffmpeg)."""
 
     def __init__(self, runner, path: Path, fps: int = 50):
-        import mujoco
-
         import warnings
+
+        import mujoco
 
         try:
             with warnings.catch_warnings():
@@ -312,8 +312,10 @@ def cmd_train_es(a) -> int:
     if a.time_budget is not None:
         _finite("time-budget", a.time_budget, 1.0, 1e7)
     base = _load(a.base)[0] if a.base else None
+    if a.refine_steps < 0:
+        raise UsageError("--refine-steps must be >= 0")
     r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
-                    time_budget_s=a.time_budget, base=base)
+                    time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps)
     print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
     return 0
 
@@ -447,6 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="policy .npz to start from (default: the shipped policy)")
         if name == "train-es":
             p.add_argument("--generations", type=int, default=None)
+            p.add_argument("--refine-steps", type=int, default=0,
+                           help="forward-mode gradient steps after ES (see refine.json)")
             p.add_argument("--distributed", action="store_true",
                            help="multi-host: jax.distributed.initialize from MJX_WALK_* vars")
             p.add_argument("--time-budget", type=float, default=None,

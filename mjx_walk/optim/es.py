@@ -173,7 +173,8 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resume: bool = False,
              progress: bool = True, base: dict | None = None,
-             time_budget_s: float | None = None) -> dict:
+             time_budget_s: float | None = None, refine_steps: int = 0,
+             refine_lr: float = 0.02) -> dict:
     """Run ES; returns ``{"fitness_best", "generations", "env_steps", "wall_s", "params"}``.
 
     Args:
@@ -182,6 +183,9 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
       resume: continue from the latest checkpoint in ``out`` (config.json must match).
       time_budget_s: stop cleanly (after a checkpoint) once this much wall time has passed in
         this call; ``--resume`` continues exactly where it stopped.
+      refine_steps: after the last generation, this many forward-mode gradient (Adam) steps
+        from the best candidate (:func:`mjx_walk.optim.grad.refine`); ``refine.json`` reports
+        whether it helped, and ``policy.npz`` takes the refined point only if it is better.
     """
     import orbax.checkpoint as ocp
 
@@ -271,6 +275,20 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     if pbar is not None:
         pbar.close()
     mngr.close()
+    if refine_steps and len(rows) == gens:
+        from mjx_walk.optim import grad
+
+        ref = grad.refine(prob, best_z, steps=refine_steps, lr=refine_lr)
+        z_ref = jnp.asarray(ref["z"][None], jnp.float32)
+        f_ref = float(np.asarray(prob.sharded_evaluate(None)(z_ref)[0])[0])
+        report = {"es_best": best_f, "refined": f_ref, "history": ref["history"],
+                  "helped": f_ref > best_f, "steps": refine_steps, "lr": refine_lr}
+        policy_io.atomic_write_text(out / "refine.json", json.dumps(report, indent=1))
+        if f_ref > best_f:
+            best_f, best_z = f_ref, np.asarray(ref["z"], dtype=np.float64)
+            policy_io.save_policy(out / "policy.npz", prob.params_of(best_z),
+                                  {"optimiser": f"evosax {cfg['strategy']} + forward-mode Adam",
+                                   "seed": seed, "fitness": best_f})
     done = len(rows)
     return {"fitness_best": best_f, "generations": done, "env_steps": steps_per_gen * done,
             "wall_s": time.perf_counter() - t0, "params": prob.params_of(best_z), "rows": rows}
