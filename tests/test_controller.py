@@ -96,3 +96,18 @@ def test_parameter_vector_round_trip(default_params):
         np.testing.assert_array_equal(back[k], default_params[k])
     lo, hi = P.flat_bounds()
     assert np.all(lo <= flat) and np.all(flat <= hi)
+
+
+def test_shipped_policy_walks_at_the_papers_speed(runner):
+    """checkpoints/default.npz from rest at 0.65 m/s: no fall, speed within 10 % by step 4,
+    near-straight stance knee (the paper's claims)."""
+    from mjx_walk import policy_io
+    from mjx_walk.cli import DEFAULT_POLICY
+
+    params, meta, kind = policy_io.load_policy(DEFAULT_POLICY)
+    assert kind == "descriptive"
+    s, _, _ = runner.run(params, scenario.make(0.65, 0.0, None, "rest"), 20.0)
+    assert not bool(s["fell"])
+    assert abs(float(s["mean_speed"]) - 0.65) <= 0.065
+    assert 0 <= int(s["steps_to_speed"]) <= 3
+    assert float(s["mean_stance_knee_deg"]) < 15.0
