@@ -111,3 +111,15 @@ def test_shipped_policy_walks_at_the_papers_speed(runner):
     assert abs(float(s["mean_speed"]) - 0.65) <= 0.065
     assert 0 <= int(s["steps_to_speed"]) <= 3
     assert float(s["mean_stance_knee_deg"]) < 15.0
+
+
+def test_shipped_policy_absorbs_the_papers_push(runner):
+    """100 N for 0.2 s at 5 s while walking at 0.65 m/s: no fall, back in band within 3 steps."""
+    from mjx_walk import policy_io
+    from mjx_walk.cli import DEFAULT_POLICY
+
+    params, _, _ = policy_io.load_policy(DEFAULT_POLICY)
+    s, _, _ = runner.run(params, scenario.make(0.65, 0.0, (100.0, 0.2, 5.0), "rest"), 12.0)
+    assert not bool(s["fell"])
+    assert float(s["peak_speed"]) > 0.9  # the push really disturbed the gait
+    assert 0 <= int(s["recovery_steps"]) <= 3
