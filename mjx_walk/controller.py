@@ -67,9 +67,9 @@ def nominal(xp, p: dict, v_des, slope, leg, mass):
     theta_star = xp.clip((phi * p["step_angle"]).sum(-1), 0.05, 0.6)
     k = xp.sqrt(G / leg)
     v = xp.maximum(v_des, 0.05)
+    # Closed form instead of ip.steady_omega's bisection: this runs every control step.
     omega_star = k * theta_star / xp.sinh(leg * k * xp.sin(theta_star) / v)
-    w_minus = xp.sqrt(omega_star**2 + 2.0 * G / leg * (1.0 - xp.cos(theta_star)))
-    push_star = mass * leg * w_minus * xp.tan(theta_star)
+    push_star = ip.steady_push(omega_star, theta_star, g=G, leg=leg, mass=mass)
     return theta_star, omega_star, push_star
 
 
