@@ -82,7 +82,7 @@ def _out_path(p: str | None) -> Path | None:
 
 # ---- replay --------------------------------------------------------------------------------------
 def _replay(a) -> dict:
-    from mjx_walk import metrics, scenario
+    from mjx_walk import metrics
 
     scn = _scenario_args(a)
     params, meta, kind = _load(a.policy)
@@ -134,7 +134,6 @@ def _replay(a) -> dict:
         ids = {n: mujoco.mj_name2id(runner.m, mujoco.mjtObj.mjOBJ_BODY, n)
                for n in ("torso", "shank_l", "shank_r", "foot_l", "foot_r")}
         plots.snapshots(trace, ids, outs["snapshots"], slope_deg=a.slope)
-    _ = scenario
     return result
 
 
@@ -209,12 +208,11 @@ def cmd_demo(a) -> int:
 
 # ---- grid ----------------------------------------------------------------------------------------
 def _grid_cell_cpu(job):
-    from mjx_walk import cpu, metrics
+    from mjx_walk import cpu
 
     params, scn, duration, policy = job
     runner = cpu.Runner()
     r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
-    _ = metrics
     return r
 
 

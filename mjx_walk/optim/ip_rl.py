@@ -1,16 +1,25 @@
 """RL foot placement: PPO (Brax) on the IP step-to-step MDP, checked against exact DP.
 
 The MDP (paper section IV): state (omega_k, v_des), v_des ~ U[0.2, 2.0] m/s fixed per episode;
-action in [-1, 1]^2 mapped affinely to theta_sw in [theta_min, theta_max] and push in
-[0, push_max]; reward ``mjx_walk.ip.step``; done when the step is not viable. ``IPStepEnv`` is a
-``brax.envs.base.Env`` (one env step = one walking step).
+action (theta_sw in [theta_min, theta_max], push in [0, push_max]); reward ``mjx_walk.ip.step``;
+done when the step is not viable. ``IPStepEnv`` is a ``brax.envs.base.Env`` (one env step = one
+walking step). The policy's action box [-1, 1]^2 maps onto the whole bounds box; with
+``action_center = "nominal"`` (default) action 0 is the nominal steady gait (theta*, p*) of v_des
+(a feed-forward of v_des only: the feedback on omega is learned), piecewise affine on each side.
+The observation adds the relative deviation of omega from omega*(v_des) to the scaled state.
+Training start states mix uniform omega_0 with omega_0 near the gait (incl. near-stall states).
 
 ``train_ip`` trains in *segments*: each segment is one ``brax.training.agents.ppo.train`` call that
 starts from the previous segment's parameters (restore_params) with its own seed, ends in an orbax
 checkpoint under ``out_dir/checkpoints/`` and one row of ``metrics.csv``. Because a segment is a
 pure function of (parameters at its start, seed, segment index), a run killed at any moment and
 resumed from the latest checkpoint ends with the same result as one never interrupted. (Adam's
-moments restart at every segment boundary, in both cases alike.)
+moments restart at every segment boundary, in both cases alike.) The learning rate decays
+geometrically over segments (``learning_rate`` -> ``learning_rate_final``), a function of the
+segment index, so resume stays exact.
+
+Model selection: the reported policy is the segment with the best mean return on a held-out
+VALIDATION set of random start states (``validation_start_states``), not on the comparison states.
 
 The fitness of an iteration, and ``rl_return`` / ``dp_return`` of ``report.json``, are mean
 discounted returns over ``eval.horizon`` steps in the float64 numpy IP model, from the same fixed
@@ -60,8 +69,18 @@ def default_config(quick: bool = False) -> dict:
         "bounds": ip.ActionBounds()._asdict(),
         "vdes_range": [0.2, 2.0],
         "omega0_range": [0.0, 2.8],
+        # training start states: this fraction of the env slots starts at omega_0 = f omega*(v_des),
+        # f ~ U(gait_factor_range) (near the gait, incl. near-stall at low v_des); the rest U(...)
+        "start_gait_fraction": 0.7,
+        "gait_factor_range": [0.3, 1.7],
+        # "nominal": action 0 is the nominal steady gait of v_des (theta*, p*); each half of
+        # [-1, 1] maps affinely onto [bound, nominal] / [nominal, bound] (still the full box).
+        # "box": action [-1, 1] maps affinely onto the bounds (the original parameterisation).
+        "action_center": "nominal",
         "gamma": 0.95,
-        "episode_length": 100,
+        # short episodes (truncation is bootstrapped by PPO's GAE, falls are terminal): more of the
+        # samples are recovery transients instead of steady walking after convergence
+        "episode_length": 25,
         "segments": 20,
         "timesteps_per_segment": 1_000_000,
         "ppo": {
@@ -71,6 +90,8 @@ def default_config(quick: bool = False) -> dict:
             "unroll_length": 10,
             "num_updates_per_batch": 4,
             "learning_rate": 3e-4,
+            # per-segment learning rate, geometric from learning_rate (segment 1) to this (last)
+            "learning_rate_final": 1e-4,
             "entropy_cost": 1e-3,
             "reward_scaling": 1.0,
             "clipping_epsilon": 0.2,
@@ -81,11 +102,15 @@ def default_config(quick: bool = False) -> dict:
         },
         "dp": ip_dp.DPGrid()._asdict(),
         "eval": {"omega0_factors": [0.5, 0.75, 1.0, 1.25, 1.5], "horizon": 100},
+        # model selection ("best segment") on held-out random start states, never on the
+        # comparison start states of "eval": v_des ~ U(vdes_range) and omega_0 = f omega*(v_des),
+        # f ~ U(factor_range), drawn with their own seed.
+        "validation": {"n": 200, "seed": 2024, "factor_range": [0.5, 1.5]},
     }
     if quick:
         cfg["segments"] = 8
-        cfg["timesteps_per_segment"] = 250_000
-        cfg["ppo"].update(num_envs=128, batch_size=128)
+        cfg["timesteps_per_segment"] = 300_000
+        cfg["ppo"].update(num_envs=256, batch_size=256)
         cfg["dp"] = ip_dp.DPGrid(n_omega=331, n_theta=81, n_push=101)._asdict()
     return cfg
 
@@ -94,13 +119,46 @@ def default_config(quick: bool = False) -> dict:
 # The environment
 
 
-def action_to_ip(action: Any, bounds: ip.ActionBounds) -> tuple[Any, Any]:
-    """Map an action in [-1, 1]^2 (clipped) to (theta_sw (rad), push (N s)); shape (..., 2)."""
+def action_to_ip(action: Any, bounds: ip.ActionBounds, center: Any = None) -> tuple[Any, Any]:
+    """Map an action in [-1, 1]^2 (clipped) to (theta_sw (rad), push (N s)); shape (..., 2).
+
+    center None: affine onto the bounds box. center (theta_c, push_c) (broadcastable with
+    action[..., 0], inside the bounds): 0 maps to the centre, [-1, 0] affinely onto
+    [lower bound, centre] and [0, 1] onto [centre, upper bound], so the whole box stays reachable.
+    """
     xp = jnp if isinstance(action, jax.Array) else np
     a = xp.clip(action, -1.0, 1.0)
-    theta = bounds.theta_min + 0.5 * (a[..., 0] + 1.0) * (bounds.theta_max - bounds.theta_min)
-    push = 0.5 * (a[..., 1] + 1.0) * bounds.push_max
+    if center is None:
+        theta = bounds.theta_min + 0.5 * (a[..., 0] + 1.0) * (bounds.theta_max - bounds.theta_min)
+        push = 0.5 * (a[..., 1] + 1.0) * bounds.push_max
+        return theta, push
+
+    def half(x: Any, c: Any, lo: float, hi: float) -> Any:
+        return c + x * xp.where(x < 0.0, c - lo, hi - c)
+
+    theta = half(a[..., 0], center[0], bounds.theta_min, bounds.theta_max)
+    push = half(a[..., 1], center[1], 0.0, bounds.push_max)
     return theta, push
+
+
+class NominalGait:
+    """omega*, theta*, p* of ``ip.nominal_gait`` tabulated on a fine v_des grid (numpy or jax).
+
+    ``ip.nominal_gait`` is a bisection over a grid of angles: too heavy inside the env step, so it
+    is solved once here and interpolated linearly in v_des.
+    """
+
+    def __init__(self, cfg: dict, n: int = 181):
+        self.v = np.linspace(min(cfg["vdes_range"][0], 0.2), max(cfg["vdes_range"][1], 2.0), n)
+        gait = ip.nominal_gait(self.v, params=ip.RewardParams(**cfg["reward"]),
+                               bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
+        self.omega, self.theta, self.push = gait.omega, gait.theta_sw, gait.push
+
+    def __call__(self, v_des: Any) -> tuple[Any, Any, Any]:
+        """(omega*, theta*, p*) at v_des (rad/s, rad, N s), shape of v_des."""
+        xp = jnp if isinstance(v_des, jax.Array) else np
+        return tuple(xp.interp(v_des, xp.asarray(self.v), xp.asarray(t))
+                     for t in (self.omega, self.theta, self.push))
 
 
 def ip_to_action(theta: Any, push: Any, bounds: ip.ActionBounds) -> np.ndarray:
@@ -110,10 +168,19 @@ def ip_to_action(theta: Any, push: Any, bounds: ip.ActionBounds) -> np.ndarray:
     return np.stack([a0, a1], axis=-1)
 
 
-def observe(omega: Any, v_des: Any) -> Any:
-    """Policy observation (2,): omega and v_des scaled to about [-1, 1] (numpy or jax)."""
+def observe(omega: Any, v_des: Any, omega_star: Any = None) -> Any:
+    """Policy observation: omega and v_des scaled to about [-1, 1] (numpy or jax), shape (..., 2).
+
+    With ``omega_star`` (the nominal omega*(v_des)) a third feature, the relative deviation
+    (omega - omega*) / (omega* + 0.2) clipped to [-3, 3], makes the near-gait region (where the
+    policy must be precise, also at low speed where omega* is tiny) well resolved; shape (..., 3).
+    """
     xp = jnp if isinstance(omega, jax.Array) or isinstance(v_des, jax.Array) else np
-    return xp.stack([xp.asarray(omega) / 1.5 - 1.0, (xp.asarray(v_des) - 1.1) / 0.9], axis=-1)
+    w, v = xp.asarray(omega), xp.asarray(v_des)
+    feats = [w / 1.5 - 1.0, (v - 1.1) / 0.9]
+    if omega_star is not None:
+        feats.append(xp.clip((w - omega_star) / (omega_star + 0.2), -3.0, 3.0))
+    return xp.stack(feats, axis=-1)
 
 
 class IPStepEnv(Env):
@@ -129,32 +196,52 @@ class IPStepEnv(Env):
         self._bounds = ip.ActionBounds(**cfg["bounds"])
         self._vdes_range = tuple(cfg["vdes_range"])
         self._omega0_range = tuple(cfg["omega0_range"])
+        self._gait_frac = float(cfg.get("start_gait_fraction", 0.0))
+        self._gait_factors = tuple(cfg.get("gait_factor_range", (1.0, 1.0)))
+        self._nominal_center = cfg.get("action_center", "box") == "nominal"
+        self._gait = NominalGait(cfg)
 
     def reset(self, rng: jax.Array) -> State:
-        """Start state: v_des ~ U(vdes_range), omega_0 ~ U(omega0_range)."""
-        k1, k2 = jax.random.split(rng)
+        """Start state: v_des ~ U(vdes_range); omega_0 = f omega*(v_des), f ~ U(gait_factor_range)
+        with probability start_gait_fraction, else omega_0 ~ U(omega0_range)."""
+        k1, k2, k3, k4 = jax.random.split(rng, 4)
         v = jax.random.uniform(k1, (), minval=self._vdes_range[0], maxval=self._vdes_range[1])
-        w = jax.random.uniform(k2, (), minval=self._omega0_range[0], maxval=self._omega0_range[1])
+        w_u = jax.random.uniform(k2, (), minval=self._omega0_range[0],
+                                 maxval=self._omega0_range[1])
+        f = jax.random.uniform(k3, (), minval=self._gait_factors[0], maxval=self._gait_factors[1])
+        w_g = f * self._gait(v)[0]
+        w = jnp.where(jax.random.uniform(k4, ()) < self._gait_frac, w_g, w_u)
         zero = jnp.zeros(())
-        return State(jnp.stack([w, v]), observe(w, v), zero, zero, {}, {})
+        return State(jnp.stack([w, v]), self.observe(w, v), zero, zero, {}, {})
+
+    def observe(self, w: Any, v: Any) -> Any:
+        """Observation of state (omega, v_des) (see module ``observe``)."""
+        return observe(w, v, self._gait(v)[0])
+
+    def to_ip(self, action: Any, v: Any) -> tuple[Any, Any]:
+        """(theta_sw, push) of an action at commanded speed v (per ``action_center``)."""
+        if not self._nominal_center:
+            return action_to_ip(action, self._bounds)
+        _, th_c, p_c = self._gait(v)
+        return action_to_ip(action, self._bounds, (th_c, p_c))
 
     def step(self, state: State, action: jax.Array) -> State:
         """Apply one step; reward per ``ip.step``; done when not viable."""
         w, v = state.pipeline_state[0], state.pipeline_state[1]
-        theta, push = action_to_ip(action, self._bounds)
+        theta, push = self.to_ip(action, v)
         out = ip.step(w, theta, push, v, params=self._reward, **self._ip)
         w_next = out.omega_next
         done = 1.0 - out.viable.astype(jnp.float32)
         return state.replace(
             pipeline_state=jnp.stack([w_next, v]),
-            obs=observe(w_next, v),
+            obs=self.observe(w_next, v),
             reward=out.reward.astype(jnp.float32),
             done=done,
         )
 
     @property
     def observation_size(self) -> int:
-        return 2
+        return 3
 
     @property
     def action_size(self) -> int:
@@ -184,6 +271,40 @@ def eval_start_states(cfg: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return w0, vgrid[vi], vi
 
 
+def validation_start_states(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Held-out start states for model selection: (omega_0 (rad/s), v_des (m/s)), shapes (n,).
+
+    v_des ~ U(vdes_range), omega_0 = f omega*(v_des), f ~ U(validation.factor_range), from their
+    own seed: disjoint from the comparison states of ``eval_start_states`` (those have v_des on
+    ``IP_TABLE_VDES``), which therefore never influence which segment is reported.
+    """
+    val = cfg["validation"]
+    rng = np.random.default_rng(int(val["seed"]))
+    v = rng.uniform(*cfg["vdes_range"], size=int(val["n"]))
+    f = rng.uniform(*val["factor_range"], size=int(val["n"]))
+    gait = ip.nominal_gait(v, params=ip.RewardParams(**cfg["reward"]),
+                           bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
+    return f * gait.omega, v
+
+
+def _val_returns(cfg: dict, policy) -> np.ndarray:
+    w0, v0 = validation_start_states(cfg)
+    ret, _ = ip_dp.rollout_return(
+        lambda w, k: policy(w, v0), w0, v0, horizon=int(cfg["eval"]["horizon"]),
+        gamma=float(cfg["gamma"]), params=ip.RewardParams(**cfg["reward"]), **cfg["ip"],
+    )
+    return ret
+
+
+def _segment_lr(cfg: dict, k: int) -> float:
+    """Learning rate of segment k (0-based): geometric from learning_rate to learning_rate_final."""
+    p = cfg["ppo"]
+    lr0 = float(p["learning_rate"])
+    lr1 = float(p.get("learning_rate_final", lr0))
+    n = int(cfg["segments"])
+    return lr0 * (lr1 / lr0) ** (k / max(n - 1, 1))
+
+
 def _ppo_network_factory(cfg: dict):
     return functools.partial(
         ppo_networks.make_ppo_networks,
@@ -198,9 +319,9 @@ def make_rl_policy(cfg: dict):
     The inner function is jitted once (the network structure comes from the config) and returns
     deterministic actions (the mode of the tanh-normal) as float64 numpy arrays.
     """
-    nets = _ppo_network_factory(cfg)(2, 2)
+    env = IPStepEnv(cfg)
+    nets = _ppo_network_factory(cfg)(env.observation_size, env.action_size)
     make_inference = ppo_networks.make_inference_fn(nets)
-    bounds = ip.ActionBounds(**cfg["bounds"])
 
     @jax.jit
     def act(params, obs):
@@ -210,9 +331,11 @@ def make_rl_policy(cfg: dict):
     def bind(params):
         def policy(omega, v_des):
             w = np.asarray(omega, float)
-            obs = observe(w.astype(np.float32), np.broadcast_to(v_des, w.shape).astype(np.float32))
-            a = np.asarray(act(params, jnp.asarray(obs.reshape(-1, 2))), float).reshape(obs.shape)
-            return action_to_ip(a, bounds)
+            v = np.broadcast_to(np.asarray(v_des, float), w.shape)
+            obs = env.observe(w, v).astype(np.float32)
+            n_obs = obs.shape[-1]
+            a = np.asarray(act(params, jnp.asarray(obs.reshape(-1, n_obs))), float)
+            return env.to_ip(a.reshape(w.shape + (2,)), v)
 
         return policy
 
@@ -248,7 +371,7 @@ def _atomic_npz(path: Path, **arrays: np.ndarray) -> None:
 
 
 _METRIC_FIELDS = ["iteration", "env_steps", "wall_s", "fitness_mean", "fitness_best",
-                  "fitness_min", "ratio_to_dp"]
+                  "fitness_min", "ratio_to_dp", "val_mean", "learning_rate"]
 
 
 def _write_metrics(path: Path, rows: list[dict]) -> None:
@@ -308,10 +431,11 @@ def train_ip(
     Writes into ``out_dir``: ``config.json`` (first), ``dp_solution.npz``, orbax checkpoints under
     ``checkpoints/<env_steps>/`` (normalizer, policy and value params; one per segment),
     ``metrics.csv`` (one row per segment: iteration, env_steps, wall_s, fitness_mean,
-    fitness_best, fitness_min, ratio_to_dp; fitness = mean discounted return from the evaluation
-    start states, higher is better), ``ip_tables.npz`` (theta_table, push_table from the RL policy,
-    dp_theta_table, dp_push_table, vdes_grid, omega_grid; shape (10, 32)), ``report.json`` and the
-    PNGs of ``mjx_walk.plots_ip``. All files are written atomically.
+    fitness_best, fitness_min, ratio_to_dp, val_mean, learning_rate; fitness = mean discounted
+    return from the evaluation start states, higher is better; fitness_best = fitness of the
+    segment with the best validation return val_mean so far), ``ip_tables.npz`` (theta_table,
+    push_table from the RL policy, dp_theta_table, dp_push_table, vdes_grid, omega_grid; shape
+    (10, 32)), ``report.json`` and the PNGs of ``mjx_walk.plots_ip``; all written atomically.
 
     Args:
       out_dir: output folder (created).
@@ -321,9 +445,10 @@ def train_ip(
       quick: use the quick preset as the base config.
       progress: show a tqdm bar over segments.
     Returns:
-      the report dict (also ``report.json``): rl_return (of the best segment's policy; its
-      tables are saved), rl_return_final (last segment), dp_return, ratio (rl / dp), dp_value
-      (mean DP V at the start states), random_return, analytic_return, env_steps, wall_s, ...
+      the report dict (also ``report.json``): rl_return (of the policy of the segment with the
+      best validation return, rl_val_return; its tables are saved), rl_return_final (last
+      segment), dp_return, ratio (rl / dp), dp_value (mean DP V at the start states),
+      random_return, analytic_return, env_steps, wall_s, ...
     """
     brax_compat.install()
     out = Path(out_dir)
@@ -348,15 +473,18 @@ def train_ip(
     params = brax_checkpoint.load(ckpts[-1]) if ckpts else None
     env_steps = int(ckpts[-1].name) if ckpts else 0
     wall0 = rows[-1]["wall_s"] if rows else 0.0
-    best = max((r["fitness_best"] for r in rows), default=-np.inf)
+    # the reported policy is the segment with the best VALIDATION return (held-out states)
+    best_val = max((r["val_mean"] for r in rows), default=-np.inf)
+    best = rows[int(np.argmax([r["val_mean"] for r in rows]))]["fitness_best"] if rows else -np.inf
     best_params = None
     if rows:  # the best segment so far is the checkpoint of its row (same order)
-        k_best = int(np.argmax([r["fitness_mean"] for r in rows]))
+        k_best = int(np.argmax([r["val_mean"] for r in rows]))
         best_params = brax_checkpoint.load(ckpts[k_best])
 
     env = IPStepEnv(cfg)
     bind = make_rl_policy(cfg)
-    pcfg = {k: v for k, v in cfg["ppo"].items() if k not in ("policy_hidden", "value_hidden")}
+    pcfg = {k: v for k, v in cfg["ppo"].items()
+            if k not in ("policy_hidden", "value_hidden", "learning_rate", "learning_rate_final")}
     n_seg = int(cfg["segments"])
     bar = tqdm(range(len(ckpts), n_seg), total=n_seg, initial=len(ckpts), disable=not progress,
                desc="train-ip", unit="seg")
@@ -372,6 +500,7 @@ def train_ip(
             num_evals=2,
             run_evals=False,
             restore_params=params,
+            learning_rate=_segment_lr(cfg, k),
             **pcfg,
         )
         params = jax.tree_util.tree_map(np.asarray, params)
@@ -379,13 +508,15 @@ def train_ip(
         env_steps += ppo_steps
         brax_checkpoint.save(ckpt_root, env_steps, params, _ckpt_config(cfg, env))
         ret = _returns(cfg, lambda w, v, vi, _p=params: bind(_p)(w, v))
-        if float(ret.mean()) > best:
-            best, best_params = float(ret.mean()), params
+        val = float(_val_returns(cfg, bind(params)).mean())
+        if val > best_val:  # selection by validation only; "best" logs its comparison return
+            best_val, best, best_params = val, float(ret.mean()), params
         rows.append({
             "iteration": k + 1, "env_steps": env_steps,
             "wall_s": round(wall0 + time.time() - t_seg0, 3),
             "fitness_mean": float(ret.mean()), "fitness_best": best,
             "fitness_min": float(ret.min()), "ratio_to_dp": float(ret.mean()) / dp_return,
+            "val_mean": val, "learning_rate": _segment_lr(cfg, k),
         })
         _write_metrics(out / "metrics.csv", rows)
         bar.set_postfix(ret=f"{ret.mean():.3f}", dp=f"{dp_return:.3f}")
@@ -419,6 +550,7 @@ def train_ip(
         "dp_return": dp_return,
         "ratio": rl_return / dp_return,
         "rl_return_final": float(final_ret.mean()),
+        "rl_val_return": float(best_val),
         "rl_table_return": float(tab_ret.mean()),
         "dp_value": float(np.mean([np.interp(w, sol.omega, sol.value[i])
                                    for w, i in zip(w0, vi, strict=True)])),
