@@ -32,7 +32,17 @@ def test_env_steps_and_shapes():
 
     env = ip_rl.IPStepEnv(ip_rl.default_config(quick=True))
     s = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    assert s.obs.shape == (2,)
+    assert s.obs.shape == (env.observation_size,) == (3,)
+    # action 0 is the nominal steady gait of v_des; the action box still spans the whole bounds
+    v = np.array([0.2, 1.1, 2.0])
+    gait = ip_rl.NominalGait(ip_rl.default_config(quick=True))
+    th0, p0 = env.to_ip(np.zeros((3, 2)), v)
+    np.testing.assert_allclose(th0, gait(v)[1])
+    np.testing.assert_allclose(p0, gait(v)[2])
+    b = ip_rl.ip.ActionBounds()
+    lo, hi = env.to_ip(-np.ones((3, 2)), v), env.to_ip(np.ones((3, 2)), v)
+    np.testing.assert_allclose(lo, [[b.theta_min] * 3, [0.0] * 3])
+    np.testing.assert_allclose(hi, [[b.theta_max] * 3, [b.push_max] * 3])
     s2 = jax.jit(env.step)(s, jax.numpy.zeros(2))
     assert s2.reward.shape == () and s2.done.shape == ()
 
