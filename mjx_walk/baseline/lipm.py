@@ -28,6 +28,7 @@ import dataclasses
 
 import numpy as np
 import qpsolvers
+import scipy.sparse
 
 G = 9.81
 
@@ -133,7 +134,8 @@ def plan_footholds(s0: np.ndarray, p0: float, t_rem: float, v_des: float, w: flo
     # step_min <= D p - dvec <= step_max
     gin = np.vstack([dmat, -dmat])
     hin = np.concatenate([cfg.step_max + dvec, -(cfg.step_min + dvec)])
-    sol = qpsolvers.solve_qp(2.0 * hess, 2.0 * lin, gin, hin, solver="osqp",
+    csc = scipy.sparse.csc_matrix  # OSQP's native format (no conversion warning per solve)
+    sol = qpsolvers.solve_qp(csc(2.0 * hess), 2.0 * lin, csc(gin), hin, solver="osqp",
                              eps_abs=1e-9, eps_rel=1e-9, polish=False, verbose=False)
     if sol is None:  # infeasible cannot happen (bounds only); numerical failure: hold the gait
         sol = p0 + length * (np.arange(n) + 1.0)

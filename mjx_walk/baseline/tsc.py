@@ -24,6 +24,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 import qpsolvers
+import scipy.sparse
 
 from mjx_walk.scenario import extra_gravity_force
 
@@ -201,7 +202,9 @@ def solve(m: mujoco.MjModel, d: mujoco.MjData, tasks: list[Task], stance_bodies:
     p_mat[iq, iq] += cfg.reg_qdd * np.eye(nv)
     p_mat[it, it] += cfg.reg_tau * np.eye(nu)
     p_mat[ifr, ifr] += cfg.reg_force * np.eye(nf)
-    x = qpsolvers.solve_qp(2.0 * p_mat, 2.0 * q_vec, g_in, h_in, a_eq, b_eq, solver="osqp",
+    csc = scipy.sparse.csc_matrix  # OSQP's native format (no conversion warning per solve)
+    x = qpsolvers.solve_qp(csc(2.0 * p_mat), 2.0 * q_vec, csc(g_in), h_in, csc(a_eq), b_eq,
+                           solver="osqp",
                            eps_abs=1e-6, eps_rel=1e-6, max_iter=8000, polish=True,
                            verbose=False)
     ok = x is not None and bool(np.all(np.isfinite(x)))
