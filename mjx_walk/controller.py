@@ -20,9 +20,11 @@ from typing import Any, NamedTuple
 from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
 from mjx_walk.arrays import cond
+from mjx_walk.model import RobotSpec
 from mjx_walk.params import features
 
 G = 9.81
+_SPEC = RobotSpec()  # segment lengths for the swing-leg geometry
 TORQUE_LIMIT = (120.0, 120.0, 80.0)  # hip, knee, ankle (mjx_walk.model.RobotSpec)
 N_CANDIDATES = 13  # analytic IP policy: step angles searched around theta*
 SEARCH_HALF_WIDTH = 0.12  # rad
@@ -102,7 +104,7 @@ def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) ->
     theta_star, omega_star, push_star = nominal(xp, p, v, slope, xp.asarray(leg) * 1.0, mass)
     zero = 0.0 * v
     return CtrlState(
-        stance=xp.asarray(0) + 0 * xp.asarray(0),
+        stance=xp.asarray(0),
         t_step=zero,
         steps=xp.asarray(0),
         mid_done=xp.asarray(False),
@@ -174,7 +176,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     # Hip-to-ankle vector of the landing pose; the thigh leads it by the knee's half-angle.
     dz = xp.maximum(obs.hip[1] - 0.06, 0.3)
     leg_angle = xp.arctan2(x_target - obs.hip[0], dz)
-    l1, l2 = 0.37, 0.37
+    l1, l2 = _SPEC.thigh_length, _SPEC.shank_length
     thigh_target = leg_angle + xp.arctan2(l2 * xp.sin(sw_knee_td), l1 + l2 * xp.cos(sw_knee_td))
     thigh_sw = h_sw - obs.pitch
     # Swing knee: flexed for clearance in early swing and while the thigh is still well short of
@@ -222,8 +224,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     cs_next = CtrlState(
         stance=st,
         t_step=t_step,
-        steps=cs.steps + touchdown.astype(cs.steps.dtype) if hasattr(touchdown, "astype")
-        else cs.steps + int(touchdown),
+        steps=cs.steps + touchdown.astype(cs.steps.dtype),
         mid_done=mid_done,
         omega_k=omega_k,
         theta_sw=theta_sw,

@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 
 from mjx_walk import model as robot
 
+_TRUNK = robot.RobotSpec().hat_length  # m, hip to the top of the trunk
 CONTACT_EPS = 0.004  # m: a heel/toe sphere this close to the floor counts as touching
 
 
@@ -54,7 +55,7 @@ def observe(xp, mc: robot.ModelConsts, d) -> Obs:
     knee = d.xpos[xp.asarray(mc.shank_body_ids)]
     hip = d.xpos[root]
     pitch = qpos[robot.Q_PITCH]
-    head_z = hip[2] + 0.43 * xp.cos(pitch)
+    head_z = hip[2] + _TRUNK * xp.cos(pitch)
     return Obs(
         com=xp.stack([c[0], c[2]]),
         com_vel=xp.stack([com_vel[0], com_vel[2]]),

@@ -73,7 +73,7 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
     in_peak = (t >= push_start) & (t <= push_start + PEAK_WINDOW_S)
     return Acc(
         t=xp.where(live, t, acc.t), fell=fell, fall_time=fall_time,
-        n_td=acc.n_td + td.astype(acc.n_td.dtype) if hasattr(td, "astype") else acc.n_td + int(td),
+        n_td=acc.n_td + td.astype(acc.n_td.dtype),
         td_time=td_time, td_foot=td_foot, td_com=td_com, com_x0=acc.com_x0,
         com_x=xp.where(live, com_x, acc.com_x),
         com_mark=xp.where(in_mark, xp.where(live, com_x, acc.com_x), acc.com_mark),
