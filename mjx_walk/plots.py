@@ -57,6 +57,9 @@ def snapshots(trace, body_ids: dict, path: str | Path, n_frames: int = 10,
     else:
         i0, i1 = 0, len(t) - 1
     idx = np.linspace(i0, i1, n_frames).astype(int)
+    from mjx_walk.model import RobotSpec
+
+    trunk = RobotSpec().hat_length
     fig, ax = plt.subplots(figsize=(12, 3.2))
     x0 = trace.xpos[idx[0], body_ids["torso"], 0]
     for k, i in enumerate(idx):
@@ -64,7 +67,7 @@ def snapshots(trace, body_ids: dict, path: str | Path, n_frames: int = 10,
         shift = -xp_[body_ids["torso"], 0] + x0 + 0.45 * k
         hip = xp_[body_ids["torso"]]
         pitch = trace.pitch[i]
-        head = hip + np.array([0.43 * np.sin(pitch), 0, 0.43 * np.cos(pitch)])
+        head = hip + trunk * np.array([np.sin(pitch), 0.0, np.cos(pitch)])
         col = plt.cm.viridis(k / max(n_frames - 1, 1))
         ax.plot([hip[0] + shift, head[0] + shift], [hip[2], head[2]], color=col, lw=3)
         for side, ls in (("l", "-"), ("r", "--")):
