@@ -224,15 +224,21 @@ def cmd_grid(a) -> int:
         slopes = scenario.parse_range(a.slopes)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if speeds.size == 0 or (speeds <= 0).any():
+        raise UsageError(f"--speeds {a.speeds!r}: every speed must be > 0 m/s")
     for v in speeds:
         _finite("speeds", float(v), *scenario.SPEED_RANGE)
+    if not 1 <= a.seeds <= 100:
+        raise UsageError("--seeds must be in 1..100")
     for s in slopes:
         _finite("slopes", float(s), *scenario.SLOPE_RANGE_DEG)
     _finite("duration", a.duration, 0.01, 3600.0)
     push = _push(a.push)
     params, meta, kind = _load(a.policy)
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
-    cells = [scenario.make(float(v), float(s), push, a.start, 0) for v in speeds for s in slopes]
+    starts = ("rest", "walking") if a.start == "both" else (a.start,)
+    cells = [scenario.make(float(v), float(s), push, st, k) for v in speeds for s in slopes
+             for st in starts for k in range(a.seeds)]
     t0 = time.perf_counter()
     if a.backend == "mjx":
         from mjx_walk import metrics, rollout
@@ -256,18 +262,23 @@ def cmd_grid(a) -> int:
             for k in ("touchdown_times_s", "footholds_x", "step_speeds"):
                 r.pop(k, None)
     wall = time.perf_counter() - t0
-    print(f"{'speed':>6} {'slope':>6} {'fell':>5} {'mean_v':>7} {'err%':>6} {'steps':>5} "
-          f"{'to_spd':>6} {'knee':>5} {'CoT':>5}")
-    ok = 0
+    from mjx_walk.metrics import acceptance
+
+    print(f"{'speed':>6} {'slope':>6} {'start':>7} {'seed':>4} {'fell':>5} {'mean_v':>7} "
+          f"{'err%':>6} {'steps':>5} {'to_spd':>6} {'knee':>5} {'cad':>5} {'CoT':>5} {'ok':>3}")
+    ok = within = 0
     for r in results:
         err = 100 * abs(r["mean_speed"] - r["speed_cmd"]) / r["speed_cmd"]
-        ok += (not r["fell"]) and err <= 10
-        print(f"{r['speed_cmd']:6.2f} {r['slope_deg']:6.1f} {str(r['fell']):>5} "
-              f"{r['mean_speed']:7.3f} {err:6.1f} {r['steps']:5d} "
+        within += (not r["fell"]) and err <= 10
+        r["accepted"] = acceptance(r)
+        ok += r["accepted"]
+        print(f"{r['speed_cmd']:6.2f} {r['slope_deg']:6.1f} {r['start']:>7} {r['seed']:4d} "
+              f"{str(r['fell']):>5} {r['mean_speed']:7.3f} {err:6.1f} {r['steps']:5d} "
               f"{str(r['steps_to_speed']):>6} {r['mean_stance_knee_deg']:5.1f} "
-              f"{r['cost_of_transport']:5.2f}")
-    print(f"{ok}/{len(results)} cells walk within 10 % of the command "
-          f"({a.backend}, {wall:.1f} s wall)")
+              f"{r['cadence_steps_per_s']:5.2f} {r['cost_of_transport']:5.2f} "
+              f"{'yes' if r['accepted'] else 'no':>3}")
+    print(f"{within}/{len(results)} runs walk within 10 % of the command; {ok}/{len(results)} "
+          f"also meet knee <= 10 deg and cadence <= 2.5 steps/s ({a.backend}, {wall:.1f} s wall)")
     from mjx_walk.policy_io import atomic_write_text
 
     if outs["json"]:
@@ -427,7 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speeds", default="0.2:2.0:0.2")
     p.add_argument("--slopes", default="-10:10:5")
     p.add_argument("--duration", type=float, default=20.0)
-    p.add_argument("--start", choices=("rest", "walking"), default="walking")
+    p.add_argument("--start", choices=("rest", "walking", "both"), default="walking")
+    p.add_argument("--seeds", type=int, default=1,
+                   help="seeds 0..N-1 per cell and start (seed 0 nominal, others perturbed)")
     p.add_argument("--push", default=None)
     p.add_argument("--backend", choices=("mjx", "cpu"), default="mjx")
     p.add_argument("--workers", type=int, default=0)

@@ -5,7 +5,7 @@ Four parts, all in :func:`step`:
   2. balance: foot placement from an IP policy (theta_sw, push p) chosen at each mid-stance from
      omega_k, and velocity control by a linear policy from the orbital error to stance-ankle torque;
   3. posture: torso pitch (held by the stance hip), stance knee, swing-knee touchdown angle, each a
-     linear-in-features policy of (v_des, slope) (see :mod:`mjx_walk.params`);
+     policy of (v_des, slope), a table over speed x slope knots (see :mod:`mjx_walk.params`);
   4. joint PD with torque limits.
 The robot is never made to track the pendulum: only its IP projection is steered.
 
@@ -21,7 +21,7 @@ from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
 from mjx_walk.arrays import cond
 from mjx_walk.model import RobotSpec
-from mjx_walk.params import features
+from mjx_walk.params import at_command
 
 G = 9.81
 _SPEC = RobotSpec()  # segment lengths for the swing-leg geometry
@@ -62,11 +62,12 @@ class Info(NamedTuple):
 def nominal(xp, p: dict, v_des, slope, leg, mass):
     """Target gait of the IP for a command: theta*, omega* (mid-stance), push p*.
 
+    ``p`` holds the parameter values at this command (:func:`mjx_walk.params.at_command`).
+
     omega* makes the pendulum's average speed over a step equal ``v_des``, using the small-angle
     swing time ``t = asinh(k theta / omega) / k`` (k = sqrt(g / l)) of one half-step.
     """
-    phi = features(xp, v_des, slope)
-    theta_star = xp.clip((phi * p["step_angle"]).sum(-1), 0.05, 0.6)
+    theta_star = xp.clip(p["step_angle"], 0.05, 0.6)
     k = xp.sqrt(G / leg)
     v = xp.maximum(v_des, 0.05)
     # Closed form instead of ip.steady_omega's bisection: this runs every control step.
@@ -76,7 +77,8 @@ def nominal(xp, p: dict, v_des, slope, leg, mass):
 
 
 def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
-    """Foot placement policy at mid-stance: (theta_sw, push) from the IP state omega_k.
+    """Foot placement policy at mid-stance: (theta_sw, push) from the IP state omega_k
+    (``p`` at the command, :func:`mjx_walk.params.at_command`).
 
     Analytic mode: search step angles around theta* with the paper's step-to-step map for the one
     that brings the next mid-stance speed to omega* (one-step deadbeat where viable), then blend by
@@ -101,6 +103,7 @@ def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
 def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) -> CtrlState:
     """Controller state at the start of an episode: left stance, the nominal IP decision."""
     v = xp.asarray(v_des) * 1.0
+    p = at_command(xp, p, v, slope)
     theta_star, omega_star, push_star = nominal(xp, p, v, slope, xp.asarray(leg) * 1.0, mass)
     zero = 0.0 * v
     return CtrlState(
@@ -133,6 +136,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
       ``(ctrl, cs_next, info)`` with ctrl the 6 joint torques (N m) in actuator order
       ``[hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]``, clipped to the limits.
     """
+    p = at_command(xp, p, v_des, slope)  # the policies' values at this command
     # ---- 1. supervisory: touchdown of the swing foot switches the stance leg ------------------
     st0 = cs.stance
     sw0 = 1 - st0
@@ -161,13 +165,10 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         lambda: (cs.theta_sw, cs.push))
     mid_done = mid_done | crossing
 
-    phi = features(xp, v_des, slope)
-    pol = lambda name: (phi * p[name]).sum(-1)
-
     # ---- 3. posture policies -----------------------------------------------------------------
-    torso_target = slope + pol("torso")  # inertial: relative to minus gravity
-    st_knee_target = pol("st_knee")
-    sw_knee_td = pol("sw_knee")
+    torso_target = slope + p["torso"]  # inertial: relative to minus gravity
+    st_knee_target = p["st_knee"]
+    sw_knee_td = p["sw_knee"]
 
     # ---- 2b. swing hip places the foot where the IP touches down at theta_sw ------------------
     v_fw = desc.forward_speed(xp, obs, slope)
@@ -183,8 +184,8 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     # its landing angle (so the landing point, not a timer, sets the touchdown), then extended to
     # the touchdown angle; MAX_SWING caps the wait so an unreachable target cannot stall the step.
     short = (thigh_sw < thigh_target - EXTEND_ANGLE) & (t_step < MAX_SWING)
-    flexed = (t_step < pol("flex_time")) | short
-    sw_knee_target = xp.where(flexed, pol("sw_flex"), sw_knee_td)
+    flexed = (t_step < p["flex_time"]) | short
+    sw_knee_target = xp.where(flexed, p["sw_flex"], sw_knee_td)
     thigh_sw_rate = hd_sw - obs.pitch_vel
     tau_sw_hip = _pd(p["swing_hip_pd"], thigh_target - thigh_sw, thigh_sw_rate)
 
@@ -202,7 +203,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     # The ankle can only move the centre of pressure within the foot: clip the velocity-control
     # torque to what the heel/toe levers hold (else the foot rolls and the ankle loses authority),
     # and press a foot that rolled onto its heel back down (toes-up rotation is negative).
-    tau_bal = xp.clip(tau_vel + pol("vel_bias"), -COP_TOE * mass * G, COP_HEEL * mass * G)
+    tau_bal = xp.clip(tau_vel + p["vel_bias"], -COP_TOE * mass * G, COP_HEEL * mass * G)
     foot_rot = obs.pitch - h_st + k_st - a_st
     tau_flat = p["foot_flat_kp"] * xp.minimum(foot_rot, 0.0)
     tau_st_ankle = tau_bal + tau_po + tau_flat - p["st_ankle_damp"] * ad_st

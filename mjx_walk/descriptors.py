@@ -18,6 +18,7 @@ from mjx_walk import model as robot
 
 _TRUNK = robot.RobotSpec().hat_length  # m, hip to the top of the trunk
 CONTACT_EPS = 0.004  # m: a heel/toe sphere this close to the floor counts as touching
+BODY_TOUCH = 0.005  # m: a non-foot geom this close to the floor is on it (a fall)
 
 
 class Obs(NamedTuple):
@@ -34,6 +35,7 @@ class Obs(NamedTuple):
     contact: Any  # (2,) bool: the foot touches the floor
     knee_z: Any  # (2,) knee heights
     head_z: Any  # top of the trunk capsule height
+    body_clearance: Any  # lowest point of any non-foot geom (trunk, head, thighs, shanks), m
 
 
 def observe(xp, mc: robot.ModelConsts, d) -> Obs:
@@ -56,6 +58,12 @@ def observe(xp, mc: robot.ModelConsts, d) -> Obs:
     hip = d.xpos[root]
     pitch = qpos[robot.Q_PITCH]
     head_z = hip[2] + _TRUNK * xp.cos(pitch)
+    # Lowest point of each capsule/sphere: centre height - |axis_z| * half-length - radius
+    # (geom_xmat is (ngeom, 9) in MjData and (ngeom, 3, 3) in mjx.Data).
+    gids = xp.asarray(mc.body_geom_ids)
+    axis_z = d.geom_xmat[gids].reshape(-1, 9)[:, 8]
+    low = (d.geom_xpos[gids, 2] - xp.abs(axis_z) * xp.asarray(mc.body_geom_half)
+           - xp.asarray(mc.body_geom_radius))
     return Obs(
         com=xp.stack([c[0], c[2]]),
         com_vel=xp.stack([com_vel[0], com_vel[2]]),
@@ -68,6 +76,7 @@ def observe(xp, mc: robot.ModelConsts, d) -> Obs:
         contact=contact,
         knee_z=knee[:, 2],
         head_z=head_z,
+        body_clearance=low.min(),
     )
 
 
@@ -106,9 +115,10 @@ def forward_speed(xp, obs: Obs, slope):
 
 
 def fallen(xp, obs: Obs, slope):
-    """True if the robot fell: torso low, pitched over, a knee or the trunk near the floor, or a
-    non-finite state."""
+    """True if the robot fell: any non-foot body (trunk, head, thigh, shank) touches the floor,
+    the torso is low or pitched over, a knee is near the floor, or the state is non-finite."""
     bad = ~(xp.isfinite(obs.com).all() & xp.isfinite(obs.com_vel).all() & xp.isfinite(obs.q).all())
-    low = (obs.hip[1] < 0.45) | (obs.knee_z.min() < 0.08) | (obs.head_z < 0.6)
+    touch = obs.body_clearance < BODY_TOUCH
+    low = touch | (obs.hip[1] < 0.45) | (obs.knee_z.min() < 0.08) | (obs.head_z < 0.6)
     pitched = xp.abs(obs.pitch) > 1.0
     return bad | low | pitched

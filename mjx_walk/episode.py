@@ -90,6 +90,7 @@ def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, q
         fell_now=descriptors.fallen(xp, obs, scn.slope) | diverged, touchdown=info.touchdown,
         foothold=info.foothold, ctrl=ctrl, qd_act=qd_act, stance_knee=info.stance_knee,
         flight=info.flight, push_start=xp.where(scn.push_force != 0.0, scn.push_start, 1e9),
+        push_sign=xp.where(scn.push_force < 0.0, -1.0, 1.0),
     )
 
 

@@ -17,7 +17,21 @@ SPEED_TOL = 0.10  # within 10 % of the command
 MEAN_WINDOW_S = 5.0
 PEAK_WINDOW_S = 3.0  # push: peak speed looked for in this window after the push starts
 G = 9.81
+NO_PEAK = 1e3  # m/s: the peak accumulator's start value (no sample in the push window yet)
 TAU_MAX = np.array([120.0, 120.0, 80.0, 120.0, 120.0, 80.0])  # actuator limits, N m
+
+
+KNEE_MAX_DEG = 10.0  # acceptance: mean stance-knee flexion at most this (near straight)
+CADENCE_MAX = 2.5  # acceptance: touchdowns per second at most this (human walking ~1.8-2.2)
+
+
+def acceptance(r: dict) -> bool:
+    """Whether one run (a ``replay``/``grid`` JSON object) walks like the paper's grid asks: no
+    fall, mean speed over the last 5 s within 10 % of the command, mean stance-knee flexion
+    <= 10 deg and cadence <= 2.5 steps/s."""
+    err = abs(r["mean_speed"] - r["speed_cmd"]) / max(r["speed_cmd"], 1e-6)
+    return bool((not r["fell"]) and err <= SPEED_TOL and r["mean_stance_knee_deg"] <= KNEE_MAX_DEG
+                and r["cadence_steps_per_s"] <= CADENCE_MAX)
 
 
 class Acc(NamedTuple):
@@ -39,7 +53,7 @@ class Acc(NamedTuple):
     knee_sum: Any
     torque_sum: Any  # sum over control steps of mean((tau / tau_max)^2)
     knee_n: Any
-    peak_speed: Any
+    peak_speed: Any  # extreme CoM speed in the push's direction, times its sign (>= 0)
     flight_time: Any
 
 
@@ -51,13 +65,16 @@ def init(xp, com_x0, duration: float) -> Acc:
         td_com=xp.zeros(MAX_STEPS) + z, com_x0=com_x0 + z, com_x=com_x0 + z,
         com_mark=com_x0 + z, t_mark=z + max(duration - MEAN_WINDOW_S, 0.0),
         window=z + min(duration, MEAN_WINDOW_S), work=z,
-        knee_sum=z, torque_sum=z, knee_n=z, peak_speed=z, flight_time=z,
+        knee_sum=z, torque_sum=z, knee_n=z, peak_speed=z - NO_PEAK, flight_time=z,
     )
 
 
 def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, ctrl, qd_act,
-           stance_knee, flight, push_start) -> Acc:
-    """Accumulate one control period ``dt`` ending at time ``t`` (frozen once fallen)."""
+           stance_knee, flight, push_start, push_sign=1.0) -> Acc:
+    """Accumulate one control period ``dt`` ending at time ``t`` (frozen once fallen).
+
+    ``push_sign``: +1 for a forward push (the peak is the largest forward speed), -1 for a
+    backward one (the most negative)."""
     alive = ~acc.fell
     fell = acc.fell | fell_now
     fall_time = xp.where(alive & fell_now, t, acc.fall_time)
@@ -83,7 +100,8 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
         knee_sum=acc.knee_sum + xp.where(live, stance_knee, 0.0),
         torque_sum=acc.torque_sum + xp.where(live, ((ctrl / TAU_MAX) ** 2).mean(), 0.0),
         knee_n=acc.knee_n + xp.where(live, 1.0, 0.0),
-        peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, v_fw), acc.peak_speed),
+        peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, push_sign * v_fw),
+                            acc.peak_speed),
         flight_time=acc.flight_time + xp.where(live & flight, dt, 0.0),
     )
 
@@ -119,6 +137,14 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
     mark = xp.where(acc.fell & (acc.fall_time < acc.t_mark), acc.com_x, acc.com_mark)
     mean_speed = (acc.com_x - mark) / acc.window
     dist = xp.maximum(acc.com_x - acc.com_x0, 1e-3)
+    # Gait over the mean-speed window: touchdowns in it per second, and the mean distance
+    # between successive footholds in it.
+    in_w = valid & (acc.td_time > acc.t_mark + 1e-6) & ~(acc.fell & (acc.fall_time < acc.t_mark))
+    n_w = in_w.sum()
+    first = xp.argmax(in_w)
+    last = xp.maximum(acc.n_td - 1, 0)
+    step_len = xp.where(n_w >= 2, (acc.td_foot[last] - acc.td_foot[first])
+                        / xp.maximum(n_w - 1, 1), 0.0)
     return {
         "fell": acc.fell,
         "fall_time_s": acc.fall_time,
@@ -126,12 +152,15 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
         "mean_speed": mean_speed,
         "steps_to_speed": steps_to_speed,
         "recovery_steps": xp.where(push_force != 0.0, recovery_steps, -1),
-        "peak_speed": acc.peak_speed,
+        "peak_speed": xp.where(acc.peak_speed <= -NO_PEAK, 0.0,
+                               xp.where(push_force < 0.0, -acc.peak_speed, acc.peak_speed)),
         "cost_of_transport": acc.work / (total_mass * G * dist),
         "mean_stance_knee_deg": xp.rad2deg(acc.knee_sum / xp.maximum(acc.knee_n, 1.0)),
         "distance": acc.com_x - acc.com_x0,
         "torque_use": acc.torque_sum / xp.maximum(acc.knee_n, 1.0),
         "flight_time_s": acc.flight_time,
+        "cadence_steps_per_s": n_w / acc.window,
+        "mean_step_length_m": step_len,
         "sim_s": acc.t,
     }
 
@@ -170,6 +199,8 @@ def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backen
         "distance_m": float(s["distance"]),
         "flight_time_s": float(s["flight_time_s"]),
         "torque_use": float(s["torque_use"]),
+        "cadence_steps_per_s": float(s["cadence_steps_per_s"]),
+        "mean_step_length_m": float(s["mean_step_length_m"]),
         "sim_s": float(s["sim_s"]),
         "wall_s": float(wall_s),
     }

@@ -177,6 +177,9 @@ def model_hash(spec: RobotSpec = RobotSpec()) -> str:
     return hashlib.sha256(build_mjcf(spec).encode()).hexdigest()[:16]
 
 
+BODY_GEOMS = ("trunk", "head", "thigh_l", "shank_l", "thigh_r", "shank_r")
+
+
 @dataclasses.dataclass(frozen=True)
 class ModelConsts:
     """Index and mass tables the descriptors need, read once from an ``MjModel`` (numpy)."""
@@ -191,6 +194,11 @@ class ModelConsts:
     leg_length: float
     thigh_length: float
     shank_length: float
+    # Every geom that is not a foot contact (trunk, head, thighs, shanks), for the fall check:
+    # they do not collide with the floor, so touching it is detected geometrically.
+    body_geom_ids: np.ndarray  # (n,)
+    body_geom_half: np.ndarray  # (n,) capsule half-length (0 for a sphere), m
+    body_geom_radius: np.ndarray  # (n,) m
 
 
 def model_consts(mj_model, spec: RobotSpec = RobotSpec()) -> ModelConsts:
@@ -214,4 +222,9 @@ def model_consts(mj_model, spec: RobotSpec = RobotSpec()) -> ModelConsts:
         leg_length=spec.leg_length,
         thigh_length=spec.thigh_length,
         shank_length=spec.shank_length,
+        body_geom_ids=np.array(ids := [gid(n) for n in BODY_GEOMS]),
+        body_geom_half=np.array([float(mj_model.geom_size[i, 1]) if
+                                 mj_model.geom_type[i] == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
+                                 for i in ids]),
+        body_geom_radius=np.array([float(mj_model.geom_size[i, 0]) for i in ids]),
     )

@@ -1,76 +1,150 @@
 """The controller's parameter pytree: names, shapes, defaults and bounds in ONE place.
 
 A parameter set is a plain ``dict[str, np.ndarray]`` (a pytree for JAX, plain data for numpy).
-Posture policies and other functions of the command are linear in the features
-``phi(v, sigma) = [1, v, sigma, v^2, v sigma]`` (:func:`features`), so one parameter set covers the
-whole speed x slope grid. ``tunable`` entries form the flat vector the optimisers search;
-the others (IP tables, mode switches) travel with the policy but are not searched by ES.
+
+Local control over the command (policy format 2): every function of the command is a table over
+knots, interpolated piecewise-linearly, so each region of the speed x slope grid has parameters of
+its own and tuning one speed cannot spoil another.
+
+* ``table`` entries (the posture and nominal-gait policies of the paper, functions of
+  ``(v_des, sigma)``): shape ``(NV, NS)`` over :data:`SPEED_KNOTS` x :data:`SLOPE_KNOTS_DEG`,
+  bilinear in between, held constant beyond the outermost knots.
+* ``sched`` entries (balance and joint-level gains): shape ``(NV,) + shape``, scheduled over
+  :data:`SPEED_KNOTS`, piecewise-linear in speed.
+* ``fixed`` entries (IP tables, mode switches) travel with the policy but are not searched.
+
+The speed knots are the paper's grid speeds, so on a grid speed only that knot's parameters act:
+the regional ES of :mod:`mjx_walk.optim.es` tunes each speed row independently and the pieces
+combine exactly. Format-1 files (policies linear in ``[1, v, sigma, v^2, v sigma]``) still load:
+:func:`from_legacy` samples them at the knots (exact on the knots, interpolated between).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import numpy as np
 
-N_FEAT = 5
+SPEED_KNOTS: tuple[float, ...] = tuple(round(0.2 * i, 6) for i in range(1, 11))  # m/s
+SLOPE_KNOTS_DEG: tuple[float, ...] = (-10.0, 0.0, 10.0)
+NV, NS = len(SPEED_KNOTS), len(SLOPE_KNOTS_DEG)
 IP_TABLE_SHAPE = (10, 32)  # (v_des grid, omega grid) of mjx_walk.ip_policy
 
 
+def _tent(xp, x, knots):
+    """Piecewise-linear interpolation weights of ``x`` over sorted ``knots`` (new last axis),
+    held constant outside; the weights sum to 1 and are one-hot at a knot."""
+    k = np.asarray(knots, dtype=np.float64)
+    below = np.r_[k[1] - k[0], np.diff(k)]  # spacing to the knot below
+    above = np.r_[np.diff(k), k[-1] - k[-2]]
+    x = xp.clip(x, k[0], k[-1])[..., None]
+    w = xp.where(x <= k, 1.0 - (k - x) / below, 1.0 - (x - k) / above)
+    return xp.clip(w, 0.0, 1.0)
+
+
+def speed_weights(xp, v):
+    """(..., NV) interpolation weights of the commanded speed ``v`` (m/s) over the speed knots."""
+    return _tent(xp, v, SPEED_KNOTS)
+
+
 def features(xp, v, sigma):
-    """Policy features ``[1, v, sigma, v^2, v sigma]`` (v in m/s, sigma in rad); last axis 5."""
+    """(..., NV, NS) bilinear weights of the command ``(v m/s, sigma rad)`` over the knots; a
+    ``table`` policy's value is ``(features * table).sum((-2, -1))``."""
+    ws = _tent(xp, sigma, np.deg2rad(SLOPE_KNOTS_DEG))
+    return speed_weights(xp, v)[..., :, None] * ws[..., None, :]
+
+
+def table_value(xp, phi, table):
+    """Value of a ``table`` entry (NV, NS) at the command whose :func:`features` are ``phi``."""
+    return (phi * table).sum((-2, -1))
+
+
+def sched_value(xp, wv, gain):
+    """Value of a ``sched`` entry ``(NV,) + shape`` at speed weights ``wv`` (NV,)."""
+    return (wv.reshape((-1,) + (1,) * (gain.ndim - 1)) * gain).sum(0)
+
+
+def legacy_features(xp, v, sigma):
+    """Format-1 policy features ``[1, v, sigma, v^2, v sigma]`` (v in m/s, sigma in rad)."""
     one = xp.ones_like(v)
     return xp.stack([one, v, sigma, v * v, v * sigma], axis=-1)
 
 
+def _knot_grid():
+    v, s = np.meshgrid(np.asarray(SPEED_KNOTS), np.deg2rad(SLOPE_KNOTS_DEG), indexing="ij")
+    return v, s
+
+
 @dataclasses.dataclass(frozen=True)
 class Entry:
-    """One named parameter: default value, elementwise bounds, whether ES searches it."""
+    """One named parameter: default value, elementwise bounds, kind, documentation.
 
-    default: tuple | float
+    ``kind``: ``table`` (NV, NS) over speed x slope knots, ``sched`` (NV,) + shape over speed
+    knots, ``fixed`` (not searched by ES). ``legacy``: the format-1 default (polynomial
+    coefficients for tables, the scalar for sched entries), from which the default is built.
+    """
+
+    legacy: tuple | float
     low: tuple | float
     high: tuple | float
-    tunable: bool = True
+    kind: str = "sched"
     doc: str = ""
 
+    @property
+    def tunable(self) -> bool:
+        return self.kind != "fixed"
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        d = np.asarray(self.default, dtype=np.float64)
-        lo = np.broadcast_to(np.asarray(self.low, dtype=np.float64), d.shape).copy()
-        hi = np.broadcast_to(np.asarray(self.high, dtype=np.float64), d.shape).copy()
+        d = from_legacy_value(self, np.asarray(self.legacy, dtype=np.float64))
+        lo = np.broadcast_to(_knotwise(self, self.low), d.shape).copy()
+        hi = np.broadcast_to(_knotwise(self, self.high), d.shape).copy()
         return d, lo, hi
 
 
-def _poly(c0, lo0, hi0, c=(0.0, 0.0, 0.0, 0.0), span=(1.0, 1.0, 1.0, 1.0), doc=""):
-    lo = (lo0,) + tuple(-s for s in span)
-    hi = (hi0,) + tuple(span)
-    return Entry((c0,) + tuple(c), lo, hi, True, doc)
+def _knotwise(e: Entry, b) -> np.ndarray:
+    b = np.asarray(b, dtype=np.float64)
+    return b if e.kind != "sched" else np.broadcast_to(b, (NV,) + b.shape)
+
+
+def from_legacy_value(e: Entry, old: np.ndarray) -> np.ndarray:
+    """A format-2 value from a format-1 value of the same entry (sampled at the knots)."""
+    old = np.asarray(old, dtype=np.float64)
+    if e.kind == "table":
+        v, s = _knot_grid()
+        return (legacy_features(np, v, s) * old).sum(-1)
+    if e.kind == "sched":
+        return np.broadcast_to(old, (NV,) + old.shape).copy()
+    return old
+
+
+def _table(legacy, lo, hi, doc):
+    c = tuple(legacy) + (0.0,) * (5 - len(legacy))
+    return Entry(c, lo, hi, "table", doc)
 
 
 SPEC: dict[str, Entry] = {
     # --- posture policies, functions of (v_des, slope) --------------------------------------
-    "torso": _poly(0.04, -0.3, 0.5, (0.03, -0.3, 0.0, 0.0), (0.3, 1.5, 0.2, 1.0),
-                   doc="torso pitch from true vertical, rad (+ = lean forward)"),
-    "st_knee": _poly(0.06, 0.0, 0.5, doc="stance knee flexion target, rad"),
-    "sw_knee": _poly(0.08, 0.0, 0.6, doc="swing knee flexion at touchdown, rad"),
-    "sw_flex": _poly(0.9, 0.3, 1.6, doc="swing knee flexion in early swing, rad"),
-    "flex_time": _poly(0.22, 0.08, 0.45, (-0.04, 0.0, 0.0, 0.0), (0.2, 0.5, 0.1, 0.5),
-                       doc="duration of the early-swing knee flexion, s"),
-    "step_angle": _poly(0.18, 0.08, 0.5, (0.06, 0.0, 0.0, 0.0), (0.2, 1.0, 0.1, 0.5),
-                        doc="nominal IP step angle theta* of the target gait, rad"),
+    "torso": _table((0.04, 0.03, -0.3), -0.3, 0.5,
+                    "torso pitch from true vertical, rad (+ = lean forward)"),
+    "st_knee": _table((0.06,), 0.0, 0.5, "stance knee flexion target, rad"),
+    "sw_knee": _table((0.08,), 0.0, 0.9, "swing knee flexion at touchdown, rad"),
+    "sw_flex": _table((0.9,), 0.3, 1.6, "swing knee flexion in early swing, rad"),
+    "flex_time": _table((0.22, -0.04), 0.08, 0.45, "duration of the early-swing knee flexion, s"),
+    "step_angle": _table((0.18, 0.06), 0.08, 0.5, "nominal IP step angle theta* of the gait, rad"),
+    "vel_bias": _table((0.0,), -30.0, 30.0, "stance ankle bias torque, N m"),
     # --- balance: foot placement -------------------------------------------------------------
     "fp_gain": Entry(0.5, 0.0, 2.0, doc="blend of the IP policy's correction to theta*"),
     "fp_kv": Entry(0.12, -0.2, 0.6, doc="continuous swing-target feedback on CoM speed, rad/(m/s)"),
-    "ip_mode": Entry(0.0, 0.0, 1.0, tunable=False, doc="0 analytic IP policy, 1 learned table"),
-    "ip_theta_table": Entry(np.full(IP_TABLE_SHAPE, 0.25).tolist(), 0.0, 0.8, tunable=False,
+    "ip_mode": Entry(0.0, 0.0, 1.0, "fixed", doc="0 analytic IP policy, 1 learned table"),
+    "ip_theta_table": Entry(np.full(IP_TABLE_SHAPE, 0.25).tolist(), 0.0, 0.8, "fixed",
                             doc="learned IP policy theta_sw(v_des, omega), rad"),
-    "ip_push_table": Entry(np.zeros(IP_TABLE_SHAPE).tolist(), 0.0, 60.0, tunable=False,
+    "ip_push_table": Entry(np.zeros(IP_TABLE_SHAPE).tolist(), 0.0, 60.0, "fixed",
                            doc="learned IP policy push-off p(v_des, omega), N s"),
     # --- balance: velocity control (linear policy on the orbital-state error) -----------------
     "vel_gain": Entry((60.0, 20.0), (0.0, 0.0), (600.0, 300.0),
                       doc="ankle torque per orbital error [dE (J/kg), dL (m^2/s)], N m"),
-    "vel_bias": _poly(0.0, -30.0, 30.0, span=(20.0, 100.0, 10.0, 50.0),
-                      doc="stance ankle bias torque, N m"),
     "po_gain": Entry(4.0, 0.0, 20.0, doc="push-off ankle torque per unit impulse, N m/(N s)"),
     "po_phase": Entry(0.75, 0.3, 1.2, doc="push-off starts at this fraction of theta_sw"),
     # --- joint PD gains ---------------------------------------------------------------------
@@ -88,6 +162,31 @@ NAMES: tuple[str, ...] = tuple(SPEC)
 TUNABLE: tuple[str, ...] = tuple(k for k, e in SPEC.items() if e.tunable)
 
 
+def from_legacy(old: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A format-2 parameter dict from a format-1 one (polynomial policies, scalar gains)."""
+    return {k: from_legacy_value(SPEC[k], old[k]) if k in SPEC else np.asarray(old[k])
+            for k in old}
+
+
+def legacy_shapes() -> dict[str, tuple[int, ...]]:
+    """Shapes of the format-1 entries."""
+    return {k: np.shape(e.legacy) if e.kind != "table" else (5,) for k, e in SPEC.items()}
+
+
+def region_mask(name: str, knot: int) -> np.ndarray:
+    """Boolean mask of the elements of entry ``name`` that act at speed knot ``knot``."""
+    m = np.zeros(shapes()[name], dtype=bool)
+    if SPEC[name].tunable:
+        m[knot] = True
+    return m
+
+
+def region_indices(knot: int, names: tuple[str, ...] = TUNABLE) -> np.ndarray:
+    """Indices into :func:`flatten`'s vector of the parameters that act at speed knot ``knot``
+    (same length for every knot)."""
+    return np.flatnonzero(np.concatenate([region_mask(k, knot).ravel() for k in names]))
+
+
 def default_params() -> dict[str, np.ndarray]:
     """The hand-set default parameter set (float64 numpy arrays)."""
     return {k: e.arrays()[0] for k, e in SPEC.items()}
@@ -100,8 +199,14 @@ def bounds() -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     return lo, hi
 
 
+@functools.cache
+def _shapes() -> tuple[tuple[str, tuple[int, ...]], ...]:
+    return tuple((k, e.arrays()[0].shape) for k, e in SPEC.items())
+
+
 def shapes() -> dict[str, tuple[int, ...]]:
-    return {k: e.arrays()[0].shape for k, e in SPEC.items()}
+    """Shape of every entry (format 2)."""
+    return dict(_shapes())
 
 
 def flatten(params: dict[str, Any], names: tuple[str, ...] = TUNABLE) -> np.ndarray:
@@ -154,3 +259,16 @@ def check(params: dict[str, Any]) -> list[str]:
         if k not in SPEC:
             errs.append(f"unknown parameter '{k}'")
     return errs
+
+
+def at_command(xp, params: dict[str, Any], v, sigma) -> dict[str, Any]:
+    """The parameter values in force at the command ``(v m/s, sigma rad)``: ``table`` entries
+    become scalars, ``sched`` entries their per-knot shape, ``fixed`` entries pass through."""
+    phi = features(xp, v, sigma)
+    wv = speed_weights(xp, v)
+    out = {}
+    for k, a in params.items():
+        kind = SPEC[k].kind
+        out[k] = (table_value(xp, phi, a) if kind == "table"
+                  else sched_value(xp, wv, a) if kind == "sched" else a)
+    return out

@@ -83,25 +83,52 @@ def snapshots(trace, body_ids: dict, path: str | Path, n_frames: int = 10,
 
 
 def grid_heatmap(cells: list[dict], path: str | Path) -> None:
-    """Heat maps over speed x slope: speed error (%) and falls."""
+    """Heat maps over speed x slope, the worst run of each cell (all starts and seeds): runs that
+    meet the acceptance bounds, speed error (%), stance knee (deg), cadence (steps/s) and cost of
+    transport; a cell where any run fell says so."""
+    from mjx_walk.metrics import acceptance
+
     speeds = sorted({c["speed_cmd"] for c in cells})
     slopes = sorted({c["slope_deg"] for c in cells})
-    err = np.full((len(slopes), len(speeds)), np.nan)
-    for c in cells:
-        i, j = slopes.index(c["slope_deg"]), speeds.index(c["speed_cmd"])
-        e = 100.0 * abs(c["mean_speed"] - c["speed_cmd"]) / c["speed_cmd"]
-        err[i, j] = 100.0 if c["fell"] else e
-    fig, ax = plt.subplots(figsize=(1 + 0.7 * len(speeds), 1 + 0.6 * len(slopes)))
-    im = ax.imshow(err, origin="lower", cmap="RdYlGn_r", vmin=0, vmax=30, aspect="auto")
-    for i in range(len(slopes)):
-        for j in range(len(speeds)):
-            fell = any(c["fell"] for c in cells
-                       if c["slope_deg"] == slopes[i] and c["speed_cmd"] == speeds[j])
-            ax.text(j, i, "fell" if fell else f"{err[i, j]:.0f}", ha="center", va="center",
-                    fontsize=7)
-    ax.set_xticks(range(len(speeds)), [f"{s:g}" for s in speeds])
-    ax.set_yticks(range(len(slopes)), [f"{s:g}" for s in slopes])
-    ax.set_xlabel("commanded speed (m/s)")
-    ax.set_ylabel("slope (deg)")
-    fig.colorbar(im, label="|mean speed - command| (%)")
+    shape = (len(slopes), len(speeds))
+    panels = {
+        "runs accepted (%)": (np.full(shape, np.nan), "RdYlGn", 0, 100),
+        "worst |mean speed - command| (%)": (np.full(shape, np.nan), "RdYlGn_r", 0, 30),
+        "worst stance knee (deg)": (np.full(shape, np.nan), "RdYlGn_r", 0, 20),
+        "worst cadence (steps/s)": (np.full(shape, np.nan), "RdYlGn_r", 1.0, 3.5),
+        "worst cost of transport": (np.full(shape, np.nan), "RdYlGn_r", 0, 1.5),
+    }
+    fell = np.zeros(shape, dtype=bool)
+    for i, sl in enumerate(slopes):
+        for j, sp in enumerate(speeds):
+            runs = [c for c in cells if c["slope_deg"] == sl and c["speed_cmd"] == sp]
+            live = [c for c in runs if not c["fell"]]
+            fell[i, j] = len(live) < len(runs)
+            vals = list(panels.values())
+            vals[0][0][i, j] = 100.0 * np.mean([acceptance(c) for c in runs])
+            if live:
+                vals[1][0][i, j] = max(100 * abs(c["mean_speed"] - sp) / sp for c in live)
+                vals[2][0][i, j] = max(c["mean_stance_knee_deg"] for c in live)
+                vals[3][0][i, j] = max(c.get("cadence_steps_per_s", np.nan) for c in live)
+                vals[4][0][i, j] = max(c["cost_of_transport"] for c in live)
+    n = len(panels)
+    size = (1.5 + 0.75 * len(speeds), n * (0.8 + 0.45 * len(slopes)))
+    fig, axes = plt.subplots(n, 1, figsize=size, squeeze=False)
+    for ax, (title, (val, cmap, lo, hi)) in zip(axes[:, 0], panels.items(), strict=True):
+        im = ax.imshow(val, origin="lower", cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
+        for i in range(shape[0]):
+            for j in range(shape[1]):
+                first = title.startswith("runs")
+                txt = f"{val[i, j]:.0f}" if first else (
+                    "fell" if fell[i, j] and np.isnan(val[i, j]) else f"{val[i, j]:.2g}")
+                if fell[i, j] and not first:
+                    txt += "*"
+                ax.text(j, i, txt, ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(len(speeds)), [f"{s:g}" for s in speeds])
+        ax.set_yticks(range(len(slopes)), [f"{s:g}" for s in slopes])
+        ax.set_ylabel("slope (deg)")
+        ax.set_title(title + (" (* = a run fell)" if not title.startswith("runs") else ""),
+                     fontsize=9)
+        fig.colorbar(im, ax=ax)
+    axes[-1, 0].set_xlabel("commanded speed (m/s)")
     _save(fig, path)

@@ -1,4 +1,9 @@
-"""The ``.npz`` policy format (``mjx_walk.policy/1``): save atomically, load and validate.
+"""The ``.npz`` policy format (``mjx_walk.policy/2``): save atomically, load and validate.
+
+Format 2 (local control): posture policies are tables over speed x slope knots and gains are
+scheduled over speed (:mod:`mjx_walk.params`). Format-1 files (policies linear in
+``[1, v, sigma, v^2, v sigma]``, scalar gains) still load: they are sampled at the knots
+(:func:`mjx_walk.params.from_legacy`), exact on the knots and interpolated between them.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
 ``controller``, one array per parameter of :mod:`mjx_walk.params` and ``meta_json`` (a JSON
@@ -20,8 +25,12 @@ import numpy as np
 
 from mjx_walk import params as P
 
-FORMAT = "mjx_walk.policy/1"
+FORMAT = "mjx_walk.policy/2"
+LEGACY_FORMATS = ("mjx_walk.policy/1",)
 CONTROLLERS = ("descriptive", "lipm")
+
+
+SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "default.npz"
 
 
 class PolicyError(ValueError):
@@ -81,7 +90,7 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         if key not in data:
             raise PolicyError(f"policy file {str(path)!r} lacks '{key}'")
     fmt = str(data.pop("format"))
-    if fmt != FORMAT:
+    if fmt != FORMAT and fmt not in LEGACY_FORMATS:
         raise PolicyError(f"policy file {str(path)!r} has format {fmt!r}, expected {FORMAT!r}")
     controller = str(data.pop("controller"))
     if controller not in CONTROLLERS:
@@ -90,6 +99,14 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         meta = json.loads(str(data.pop("meta_json")))
     except json.JSONDecodeError as e:
         raise PolicyError(f"policy file {str(path)!r}: meta_json is not JSON ({e})") from None
+    if fmt in LEGACY_FORMATS:
+        old = P.legacy_shapes()
+        bad = [k for k in data if k in old and np.shape(data[k]) != old[k]]
+        if bad:
+            raise PolicyError(f"policy file {str(path)!r} ({fmt}): parameters {bad} do not have "
+                              "their format-1 shapes")
+        data = P.from_legacy(data)
+        meta = dict(meta, converted_from=fmt)
     errs = P.check(data)
     if errs:
         raise PolicyError(f"policy file {str(path)!r}: " + "; ".join(errs))

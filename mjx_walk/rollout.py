@@ -84,16 +84,21 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
     return run
 
 
-def make_batch_rollout(sim: Sim, duration: float) -> Callable:
-    """Jitted ``f(params_P, scn_S, qpos_S, qvel_S) -> summary`` with (P, S) leading axes.
+def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
+                       jit: bool = True) -> Callable:
+    """``f(params_P, scn_S, qpos_S, qvel_S) -> summary`` with (P, S) leading axes (jitted).
 
     ``params_P``: parameter dict whose arrays have a leading population axis P;
     ``scn_S`` (:class:`Scenario` of arrays) and initial states have a leading scenario axis S.
+    ``regions=True``: one more leading axis R on everything, (R, P) params and (R, S) scenarios:
+    the candidates of region r run on region r's scenarios only -> (R, P, S) metrics.
     """
     f = episode_fn(sim, duration)
     over_scn = jax.vmap(lambda p, s, q, v: f(p, s, q, v)[0], in_axes=(None, 0, 0, 0))
-    over_pop = jax.vmap(over_scn, in_axes=(0, None, None, None))
-    return jax.jit(over_pop)
+    fn = jax.vmap(over_scn, in_axes=(0, None, None, None))
+    if regions:
+        fn = jax.vmap(fn, in_axes=(0, 0, 0, 0))
+    return jax.jit(fn) if jit else fn
 
 
 @functools.lru_cache(maxsize=4)

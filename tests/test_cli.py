@@ -38,6 +38,9 @@ def test_replay_json_plot_snapshots(tmp_path):
     (["replay", "--policy", "/nonexistent.npz"], "does not exist"),
     (["replay", "--bogus"], "unrecognized arguments"),
     (["grid", "--speeds", "1:0:0.1"], "START <= STOP"),
+    (["grid", "--speeds", "0:0.4:0.2"], "must be > 0"),
+    (["grid", "--seeds", "0"], "--seeds must be"),
+    (["grid", "--start", "sideways"], "invalid choice"),
     (["train-es", "--out", "x", "--config", "/nonexistent.json"], "--config"),
 ])
 def test_bad_input_exit_2_one_line(args, msg):
@@ -60,14 +63,18 @@ def test_malformed_policy_file(tmp_path):
 def test_grid_2x2_cpu(tmp_path, capsys):
     out = tmp_path / "g.json"
     rc = cli.main(["grid", "--backend", "cpu", "--workers", "2", "--speeds", "0.8:1.2:0.4",
-                   "--slopes=-5:0:5", "--duration", "3", "--json", str(out), "--plot",
-                   str(tmp_path / "g.png")])
+                   "--slopes=-5:0:5", "--duration", "3", "--start", "both", "--seeds", "2",
+                   "--json", str(out), "--plot", str(tmp_path / "g.png")])
     assert rc == 0
-    cells = json.loads(out.read_text())
-    assert len(cells) == 4
-    assert {(c["speed_cmd"], c["slope_deg"]) for c in cells} == {
-        (0.8, -5.0), (0.8, 0.0), (1.2, -5.0), (1.2, 0.0)}
-    assert "cells walk within 10 %" in capsys.readouterr().out
+    runs = json.loads(out.read_text())
+    assert len(runs) == 16  # 2 speeds x 2 slopes x 2 starts x 2 seeds
+    assert {(c["speed_cmd"], c["slope_deg"], c["start"], c["seed"]) for c in runs} == {
+        (v, s, st, k) for v in (0.8, 1.2) for s in (-5.0, 0.0) for st in ("rest", "walking")
+        for k in (0, 1)}
+    for c in runs:  # and the robot walked: 3 s, no fall, the gait keys present
+        assert not c["fell"] and c["steps"] >= 3 and c["cadence_steps_per_s"] > 0
+        assert c["accepted"] in (True, False)
+    assert "runs walk within 10 %" in capsys.readouterr().out
     assert (tmp_path / "g.png").stat().st_size > 1000
 
 

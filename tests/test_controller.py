@@ -78,8 +78,8 @@ def test_ip_decision_deadbeat_in_ip_model(default_params):
     """Analytic foot placement (fp_gain 1): in the IP model a disturbed omega returns to omega*."""
     from mjx_walk import ip
 
-    p = dict(default_params, fp_gain=np.array(1.0))
     leg, mass, v = np.array(0.88), 30.0, np.array(1.0)
+    p = dict(P.at_command(np, default_params, v, np.array(0.0)), fp_gain=np.array(1.0))
     th_s, w_s, p_s = controller.nominal(np, p, v, np.array(0.0), leg, mass)
     w = 1.3 * w_s
     for _ in range(3):

@@ -61,3 +61,55 @@ def test_update_accumulates_and_freezes_after_fall():
     np.testing.assert_allclose(a.fall_time, 0.2)
     np.testing.assert_allclose(a.com_x, 0.1)
     np.testing.assert_allclose(a.work, 6 * 10 * 1 * 0.1)
+
+
+def test_cadence_and_step_length_over_the_last_5_s():
+    """Touchdowns every 0.5 s with 0.3 m between footholds, in a 10 s run: the window (5..10 s]
+    holds 10 touchdowns -> 2.0 steps/s and 0.3 m steps; a gait with 0.25 s steps has twice the
+    cadence."""
+    t = np.arange(1, 21) * 0.5
+    x = 0.3 * np.arange(1, 21)
+    s = metrics.summarize(np, _acc(t, x), speed_cmd=0.6, push_start=1e9, push_force=0.0,
+                          total_mass=30.0)
+    assert float(s["cadence_steps_per_s"]) == 2.0
+    assert abs(float(s["mean_step_length_m"]) - 0.3) < 1e-9
+    t2 = np.arange(1, 41) * 0.25
+    s2 = metrics.summarize(np, _acc(t2, 0.15 * np.arange(1, 41)), speed_cmd=0.6, push_start=1e9,
+                           push_force=0.0, total_mass=30.0)
+    assert float(s2["cadence_steps_per_s"]) == 4.0
+    assert abs(float(s2["mean_step_length_m"]) - 0.15) < 1e-9
+
+
+def test_acceptance_bounds():
+    ok = dict(fell=False, speed_cmd=1.0, mean_speed=0.95, mean_stance_knee_deg=9.0,
+              cadence_steps_per_s=2.2)
+    assert metrics.acceptance(ok)
+    for change in (dict(fell=True), dict(mean_speed=0.85), dict(mean_speed=1.15),
+                   dict(mean_stance_knee_deg=12.0), dict(cadence_steps_per_s=2.8)):
+        assert not metrics.acceptance(dict(ok, **change)), change
+
+
+def test_fitness_terms_on_synthetic_metrics():
+    """Each new term penalises exactly the gait fault it names, and nothing else."""
+    from mjx_walk.optim import fitness as F
+
+    good = dict(fell=np.array([False]), fall_time_s=np.array([-1.0]),
+                mean_speed=np.array([1.0]), cost_of_transport=np.array([0.3]),
+                mean_stance_knee_deg=np.array([5.0]), cadence_steps_per_s=np.array([2.0]),
+                torque_use=np.array([0.05]))
+    base = F.terms(good, np.array([1.0]), 8.0)
+    assert float(base["knee"][0]) == 0.0 and float(base["cadence"][0]) == 0.0
+    assert float(base["speed_ok"][0]) == 1.0
+    crouch = F.terms(dict(good, mean_stance_knee_deg=np.array([28.0])), np.array([1.0]), 8.0)
+    assert float(crouch["knee"][0]) == -(28.0 - F.KNEE_OK_DEG) / 10.0
+    assert {k for k in base if float(crouch[k][0]) != float(base[k][0])} == {"knee"}
+    shuffle = F.terms(dict(good, cadence_steps_per_s=np.array([4.3])), np.array([1.0]), 8.0)
+    assert abs(float(shuffle["cadence"][0]) + (4.3 - F.CADENCE_OK)) < 1e-9
+    assert {k for k in base if float(shuffle[k][0]) != float(base[k][0])} == {"cadence"}
+    slow = F.terms(dict(good, mean_speed=np.array([0.85])), np.array([1.0]), 8.0)
+    assert float(slow["speed_ok"][0]) == 0.0 and abs(float(slow["speed"][0]) - 0.85) < 1e-9
+    fell = F.terms(dict(good, fell=np.array([True]), fall_time_s=np.array([2.0])),
+                   np.array([1.0]), 8.0)
+    assert float(fell["survival"][0]) == 0.25 and float(fell["speed_ok"][0]) == 0.0
+    total, means = F.aggregate(base, F.DEFAULT_WEIGHTS)
+    assert set(means) == set(F.DEFAULT_WEIGHTS)

@@ -42,3 +42,33 @@ def test_standing_height_and_leg_length():
                          for n in robot.FOOT_GEOMS], 2] - robot.RobotSpec().contact_radius
     np.testing.assert_allclose(soles, 0.0, atol=1e-9)
     assert 0.8 < d.subtree_com[1, 2] < 0.95
+
+
+def test_a_kneeling_robot_is_a_fall():
+    """Knees on the floor (shanks horizontal, torso upright above): a fall, by the geometric
+    check that any non-foot body touches the ground; standing is not."""
+    import mujoco
+    import numpy as np
+
+    from mjx_walk import descriptors as D
+    from mjx_walk import model as robot
+
+    m = robot.load_model()
+    mc = robot.model_consts(m)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    stand = D.observe(np, mc, d)
+    assert stand.body_clearance > D.BODY_TOUCH and not D.fallen(np, stand, 0.0)
+    # Kneel: thighs vertical, knees bent 90 deg (shanks and feet behind, horizontal), lowered
+    # until the shank capsules rest on the floor.
+    d.qpos[:] = 0.0
+    for _hip, knee, _ankle in robot.Q_LEG:
+        d.qpos[knee] = np.pi / 2
+    s = robot.RobotSpec()
+    d.qpos[robot.Q_Z] = -(s.leg_length - s.thigh_length) + 0.035 - s.ankle_height + 0.001
+    mujoco.mj_forward(m, d)
+    kneel = D.observe(np, mc, d)
+    assert kneel.body_clearance < D.BODY_TOUCH
+    assert D.fallen(np, kneel, 0.0)
+    # the geometric test alone decides it: hip and head are high, the torso upright
+    assert kneel.hip[1] > 0.3 and abs(float(kneel.pitch)) < 0.1

@@ -12,7 +12,7 @@ def test_round_trip(tmp_path, default_params):
     path = tmp_path / "p.npz"
     policy_io.save_policy(path, default_params, {"optimiser": "test", "seed": 3})
     with np.load(path, allow_pickle=False) as z:
-        assert str(z["format"]) == "mjx_walk.policy/1"
+        assert str(z["format"]) == "mjx_walk.policy/2" == policy_io.FORMAT
         assert str(z["controller"]) == "descriptive"
     params, meta, kind = policy_io.load_policy(path)
     assert kind == "descriptive" and meta["seed"] == 3 and "model_hash" in meta
@@ -26,8 +26,32 @@ def _write(path, arrays):
     path.write_bytes(buf.getvalue())
 
 
+def test_format_1_file_loads_exactly_on_the_knots(tmp_path):
+    """A format-1 policy (polynomial posture policies, scalar gains) still loads; its tables equal
+    the polynomials at every speed x slope knot and its gains are the scalars at every speed."""
+    rng = np.random.default_rng(0)
+    old = {k: rng.uniform(0.1, 0.5, size=sh) for k, sh in P.legacy_shapes().items()}
+    path = tmp_path / "v1.npz"
+    _write(path, dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
+                      meta_json=np.array("{}"), **old))
+    params, meta, _ = policy_io.load_policy(path)
+    assert meta["converted_from"] == "mjx_walk.policy/1"
+    for i, v in enumerate(P.SPEED_KNOTS):
+        for j, s in enumerate(np.deg2rad(P.SLOPE_KNOTS_DEG)):
+            phi = P.legacy_features(np, np.float64(v), np.float64(s))
+            assert params["torso"][i, j] == pytest.approx(float(phi @ old["torso"]))
+            at = P.at_command(np, params, np.float64(v), np.float64(s))
+            assert at["step_angle"] == pytest.approx(float(phi @ old["step_angle"]))
+    np.testing.assert_array_equal(params["knee_pd"], np.broadcast_to(old["knee_pd"], (P.NV, 2)))
+    # a format-1 file with format-2 shapes is refused, naming the entries
+    _write(path, dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
+                      meta_json=np.array("{}"), **P.default_params()))
+    with pytest.raises(policy_io.PolicyError, match="format-1 shapes"):
+        policy_io.load_policy(path)
+
+
 def _good(default_params):
-    return dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
+    return dict(format=np.array(policy_io.FORMAT), controller=np.array("descriptive"),
                 meta_json=np.array(json.dumps({})), **default_params)
 
 
@@ -38,7 +62,7 @@ def _good(default_params):
     (lambda a: a.update(meta_json=np.array("{not json")), "meta_json is not JSON"),
     (lambda a: a.pop("torso"), "missing parameter 'torso'"),
     (lambda a: a.update(torso=np.zeros(3)), "has shape"),
-    (lambda a: a.update(fp_gain=np.array(np.nan)), "non-finite"),
+    (lambda a: a.update(fp_gain=np.full(P.NV, np.nan)), "non-finite"),
     (lambda a: a.update(extra=np.zeros(2)), "unknown parameter 'extra'"),
 ])
 def test_validation_errors(tmp_path, default_params, mutate, msg):

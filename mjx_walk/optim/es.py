@@ -37,7 +37,19 @@ PRESETS: dict[str, dict] = {
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
         "seeds": 2, "push_force": [0.0, 60.0], "push_start": 4.0, "push_duration": 0.2,
         "start": ["walking", "rest"], "duration": 8.0, "weights": F.DEFAULT_WEIGHTS,
-        "tune": list(P.TUNABLE), "devices": 0,
+        "tune": list(P.TUNABLE), "devices": 0, "regions": "none",
+    },
+    # The campaign behind the shipped policy (issue 10): one CMA-ES per grid speed (regions
+    # "speed"), each tuning its speed knot's 40 parameters on that speed's 5 slopes x 4 seeds
+    # (walking nominal; rest + noise; walking + noise + 60 N forward push; rest + noise + 40 N
+    # backward push), 8 s episodes; the speed term is measured over the last 5 s.
+    "grid_regions": {
+        "strategy": "CMA_ES", "popsize": 64, "generations": 200, "sigma": 0.5,
+        "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
+        "seeds": 4, "push_force": [0.0, 0.0, 60.0, -40.0], "push_start": 4.0,
+        "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
+        "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
+        "regions": "speed",
     },
     # A few minutes on a 2-core CPU.
     "quick": {
@@ -45,6 +57,7 @@ PRESETS: dict[str, dict] = {
         "speeds": [0.6, 1.2], "slopes_deg": [0.0], "seeds": 1, "push_force": [0.0],
         "push_start": 3.0, "push_duration": 0.2, "start": "walking", "duration": 2.0,
         "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
+        "regions": "none",
     },
 }
 
@@ -78,6 +91,13 @@ def validate(cfg: dict) -> dict:
         raise ValueError(f"not tunable: {bad}")
     if not all(np.isfinite(cfg["speeds"])) or not all(np.isfinite(cfg["slopes_deg"])):
         raise ValueError("speeds and slopes must be finite")
+    cfg.setdefault("regions", "none")
+    if cfg["regions"] not in ("none", "speed"):
+        raise ValueError("regions must be 'none' or 'speed'")
+    region_knots(cfg)
+    unknown = set(cfg["weights"]) - set(F.TERMS)
+    if unknown:
+        raise ValueError(f"unknown fitness terms {sorted(unknown)}; known: {sorted(F.TERMS)}")
     return cfg
 
 
@@ -90,7 +110,8 @@ def grid_of(cfg: dict) -> scenario.Grid:
 
 
 def population_sharding(n_devices: int | None = None):
-    """A ``NamedSharding`` that splits the population axis over a 1-D mesh of devices.
+    """A ``NamedSharding`` that splits the population axis (axis 1 of the (R, P, D) candidates)
+    over a 1-D mesh of devices.
 
     With several GPUs (or hosts, after ``jax.distributed.initialize()``) the candidates of one
     generation are spread over ``jax.devices()``; each device simulates its slice of candidates
@@ -102,39 +123,95 @@ def population_sharding(n_devices: int | None = None):
     if len(devs) < 2:
         return None
     mesh = Mesh(np.asarray(devs), ("pop",))
-    return NamedSharding(mesh, PartitionSpec("pop", None))
+    return NamedSharding(mesh, PartitionSpec(None, "pop", None))
+
+
+def region_knots(cfg: dict) -> list[int]:
+    """Speed-knot index of each region: ``regions: "speed"`` makes one region per grid speed
+    (each must be a knot of :data:`mjx_walk.params.SPEED_KNOTS`); ``"none"`` one region."""
+    if cfg.get("regions", "none") == "none":
+        return []
+    knots = np.asarray(P.SPEED_KNOTS)
+    out = []
+    for v in cfg["speeds"]:
+        i = int(np.argmin(np.abs(knots - v)))
+        if abs(knots[i] - v) > 1e-6:
+            raise ValueError(f"regions 'speed': speed {v} is not a knot {P.SPEED_KNOTS}")
+        out.append(i)
+    if len(set(out)) != len(out):
+        raise ValueError("regions 'speed': speeds must be distinct")
+    return out
 
 
 class Problem:
-    """Maps normalised vectors z (P, D) to fitness (P,) with one batched MJX call."""
+    """Maps normalised vectors z (R, P, D) to fitness (R, P) with one batched MJX call.
+
+    R regions, each with its own ES: region r searches the D parameters ``idx[r]`` (indices into
+    the flat tunable vector) on its own scenarios. ``regions: "none"``: R = 1, every tunable
+    parameter, every cell. ``regions: "speed"``: one region per grid speed, searching the
+    parameters of that speed knot (:func:`mjx_walk.params.region_indices`) on that speed's
+    slopes x seeds; on a grid speed only its knot acts, so the regions' bests combine exactly.
+    The search space is normalised: ``x = clip(x0 + z * scale, low, high)``.
+    """
 
     def __init__(self, cfg: dict, base: dict | None = None, sim: rollout.Sim | None = None):
         self.cfg = cfg
         self.names = tuple(cfg["tune"])
-        self.base = base if base is not None else P.default_params()
-        self.x0 = P.flatten(self.base, self.names)
-        self.scale = P.flat_scale(self.names)
+        self.base = base if base is not None else default_base()
         self.lo, self.hi = P.flat_bounds(self.names)
+        self.x0 = np.clip(P.flatten(self.base, self.names), self.lo, self.hi)
+        self.scale = P.flat_scale(self.names)
+        knots = region_knots(cfg)
+        if knots:
+            self.idx = np.stack([P.region_indices(k, self.names) for k in knots])
+        else:
+            self.idx = np.arange(self.x0.size)[None, :]
+        self.n_regions, self.dim = self.idx.shape
         self.sim = sim or rollout.Sim()
         self.duration = float(cfg["duration"])
         self.scn = grid_of(cfg).scenarios()
+        n = int(np.asarray(self.scn.speed).shape[0])
+        self.n_env = n
+        per = n // self.n_regions  # scenarios are speed-major: region r is a contiguous block
         q, v = self.sim.initial_states(self.scn)
-        self._q, self._v = jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32)
-        self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x)) for x in self.scn])
-        self._rollout = rollout.make_batch_rollout(self.sim, self.duration)
+        shape = (self.n_regions, per)
+        self._q = jnp.asarray(q.reshape(shape + (-1,)), jnp.float32)
+        self._v = jnp.asarray(v.reshape(shape + (-1,)), jnp.float32)
+        self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape))
+                                        for x in self.scn])
+        self._rollout = rollout.make_batch_rollout(self.sim, self.duration, regions=True,
+                                                   jit=False)
         self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
         self.weights = dict(cfg["weights"])
-        self.n_env = int(np.asarray(self.scn.speed).shape[0])
         self.steps_per_episode = int(round(self.duration / float(self.sim.m.opt.timestep)))
 
+    def full_vector(self, z) -> np.ndarray:
+        """The flat tunable vector (Dfull,) that combines each region's z (R, D) (numpy)."""
+        z = np.asarray(z, dtype=np.float64).reshape(self.n_regions, self.dim)
+        x = self.x0.copy()
+        for r in range(self.n_regions):
+            i = self.idx[r]
+            x[i] = np.clip(self.x0[i] + z[r] * self.scale[i], self.lo[i], self.hi[i])
+        return x
+
+    def params_from_vector(self, x) -> dict:
+        """A full parameter dict (numpy) from a flat tunable vector."""
+        return P.unflatten(np, np.asarray(x, dtype=np.float64), self.base, self.names)
+
     def params_of(self, z):
-        """Parameter dict (batched over the leading axes of z) for normalised vectors z."""
-        xp = jnp if isinstance(z, jax.Array) else np
-        x = xp.clip(self.x0 + z * self.scale, self.lo, self.hi)
-        base = self._base_j if xp is jnp else self.base
-        out = P.unflatten(xp, x, base, self.names)
+        """Parameter dict with leading axes (R, P) for normalised vectors z (R, P, D) (jax)."""
+        idx = jnp.asarray(self.idx)
+        x0, sc = jnp.asarray(self.x0, jnp.float32), jnp.asarray(self.scale, jnp.float32)
+        lo, hi = jnp.asarray(self.lo, jnp.float32), jnp.asarray(self.hi, jnp.float32)
+
+        def one_region(zr, ir):  # (P, D), (D,) -> (P, Dfull)
+            vals = jnp.clip(x0[ir] + zr * sc[ir], lo[ir], hi[ir])
+            return jnp.broadcast_to(x0, (zr.shape[0], x0.size)).at[:, ir].set(vals)
+
+        x = jax.vmap(one_region)(z, idx)
+        out = P.unflatten(jnp, x, self._base_j, self.names)
         lead = z.shape[:-1]
-        return {k: (v if k in self.names else xp.broadcast_to(v, lead + np.shape(v)))
+        return {k: (v if k in self.names else jnp.broadcast_to(v, lead + np.shape(v)))
                 for k, v in out.items()}
 
     def sharded_evaluate(self, sharding=None):
@@ -143,14 +220,22 @@ class Problem:
         reassociation: candidates are independent, so nothing is reduced across devices."""
         if sharding is None:
             return jax.jit(self.evaluate)
-        out = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec("pop"))
+        out = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec(None, "pop"))
         return jax.jit(self.evaluate, in_shardings=(sharding,), out_shardings=(out, out))
 
     def evaluate(self, z):
-        """(fitness (P,), per-term means dict of (P,)) for z of shape (P, D), on device."""
+        """(fitness (R, P), per-term means dict of (R, P)) for z of shape (R, P, D), on device."""
         summary = self._rollout(self.params_of(z), self._scn, self._q, self._v)
-        t = F.terms(summary, self._scn.speed[None, :], self.duration)
+        t = F.terms(summary, self._scn.speed[:, None, :], self.duration)
         return F.aggregate(t, self.weights, axis=-1)
+
+
+def default_base() -> dict:
+    """Where a search starts unless told otherwise: the shipped policy (hand-set defaults if it
+    is missing)."""
+    if policy_io.SHIPPED.exists():
+        return policy_io.load_policy(policy_io.SHIPPED)[0]
+    return P.default_params()
 
 
 def make_strategy(cfg: dict, dim: int):
@@ -200,26 +285,31 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
 
     prob = Problem(cfg, base)
-    es, hp = make_strategy(cfg, prob.x0.size)
+    es, hp = make_strategy(cfg, prob.dim)
+    R = prob.n_regions
     key = jax.random.key(seed)
-    state = es.init(jax.random.fold_in(key, 10**6), jnp.zeros(prob.x0.size), hp)
+    init = jax.vmap(lambda k: es.init(k, jnp.zeros(prob.dim), hp))
+    state = init(jax.random.split(jax.random.fold_in(key, 10**6), R))
     sharding = population_sharding(cfg.get("devices"))
     if sharding is not None and int(cfg["popsize"]) % len(sharding.mesh.devices.flat):
         raise ValueError("popsize must be a multiple of the device count to shard it")
     eval_fn = prob.sharded_evaluate(sharding)
-    ask = jax.jit(es.ask)
-    tell = jax.jit(es.tell)
+    ask = jax.jit(jax.vmap(es.ask, in_axes=(0, 0, None)))
+    tell = jax.jit(jax.vmap(es.tell, in_axes=(0, 0, 0, 0, None)))
 
     mngr = ocp.CheckpointManager(out / "checkpoints",
                                  options=ocp.CheckpointManagerOptions(max_to_keep=3))
     rows: list[dict] = []
-    best_f, best_z = -np.inf, np.zeros(prob.x0.size)
+    best_f, best_z = np.full(R, -np.inf), np.zeros((R, prob.dim))
     start_gen, wall0 = 0, 0.0
     if resume and mngr.latest_step() is not None:
         step = mngr.latest_step()
-        tmpl = {"state": state, "best_f": np.float64(0), "best_z": best_z, "wall": np.float64(0)}
+        tmpl = {"state": state, "best_f": best_f, "best_z": best_z, "wall": np.float64(0),
+                "x0": prob.x0, "best_x": prob.x0}
         ck = mngr.restore(step, args=ocp.args.StandardRestore(tmpl))
-        state, best_f, best_z = ck["state"], float(ck["best_f"]), np.asarray(ck["best_z"])
+        state, best_f, best_z = ck["state"], np.asarray(ck["best_f"]), np.asarray(ck["best_z"])
+        if not np.allclose(np.asarray(ck["x0"]), prob.x0):
+            raise ValueError("--resume: the run started from another base policy")
         wall0 = float(ck["wall"])
         start_gen = step + 1
         if (out / "metrics.csv").exists():
@@ -233,11 +323,12 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
 
         pbar = tqdm(total=gens, initial=start_gen, desc="train-es", unit="gen")
     t0 = time.perf_counter() - wall0
-    steps_per_gen = int(cfg["popsize"]) * prob.n_env * prob.steps_per_episode
+    steps_per_gen = R * int(cfg["popsize"]) * (prob.n_env // R) * prob.steps_per_episode
     t_call = time.perf_counter()
+    speeds = list(cfg["speeds"]) if R > 1 else []
     for g in range(start_gen, gens):
         kg = jax.random.fold_in(key, g)
-        k_ask, k_tell = jax.random.split(kg)
+        k_ask, k_tell = (jax.random.split(k, R) for k in jax.random.split(kg))
         z, state = ask(k_ask, state, hp)
         if sharding is None:
             fit, means = eval_fn(z)
@@ -249,53 +340,64 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
                 eval_fn(zg))
         fit = jnp.where(jnp.isfinite(fit), fit, -1e6)
         state, _ = tell(k_tell, z, -fit, state, hp)  # evosax minimises
-        fit_np = np.asarray(fit)
-        i = int(np.argmax(fit_np))
-        if fit_np[i] > best_f:
-            best_f, best_z = float(fit_np[i]), np.asarray(z[i], dtype=np.float64)
+        fit_np, z_np = np.asarray(fit), np.asarray(z, dtype=np.float64)
+        i = np.argmax(fit_np, axis=1)  # best candidate of each region this generation
+        gen_best = fit_np[np.arange(R), i]
+        better = gen_best > best_f
+        if better.any():
+            best_f = np.where(better, gen_best, best_f)
+            best_z = np.where(better[:, None], z_np[np.arange(R), i], best_z)
             meta = {"optimiser": f"evosax {cfg['strategy']}", "seed": seed, "generation": g,
-                    "fitness": best_f, "grid": {k: cfg[k] for k in ("speeds", "slopes_deg")}}
-            policy_io.save_policy(out / "policy.npz", prob.params_of(best_z), meta)
+                    "fitness": float(best_f.mean()), "regions": cfg.get("regions", "none"),
+                    "grid": {k: cfg[k] for k in ("speeds", "slopes_deg")}}
+            policy_io.save_policy(out / "policy.npz",
+                                  prob.params_from_vector(prob.full_vector(best_z)), meta)
         wall = time.perf_counter() - t0
-        row = {"iteration": g, "fitness_best": best_f, "fitness_mean": float(fit_np.mean()),
-               "fitness_gen_best": float(fit_np[i]), "env_steps": steps_per_gen * (g + 1),
-               "wall_s": round(wall, 3)}
-        row.update({f"term_{k}": float(np.asarray(v)[i]) for k, v in means.items()})
+        row = {"iteration": g, "fitness_best": float(best_f.mean()),
+               "fitness_mean": float(fit_np.mean()), "fitness_gen_best": float(gen_best.mean()),
+               "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3)}
+        row.update({f"term_{k}": float(np.asarray(v)[np.arange(R), i].mean())
+                    for k, v in means.items()})
+        row.update({f"fitness_best_v{v:g}": float(f) for v, f in zip(speeds, best_f, strict=True)})
         rows.append(row)
         _write_csv(out / "metrics.csv", rows)
         mngr.save(g, args=ocp.args.StandardSave(
-            {"state": state, "best_f": np.float64(best_f), "best_z": best_z,
-             "wall": np.float64(wall)}))
-        mngr.wait_until_finished()
+            {"state": state, "best_f": best_f, "best_z": best_z, "wall": np.float64(wall),
+             "x0": prob.x0, "best_x": prob.full_vector(best_z)}))
         if pbar is not None:
-            pbar.set_postfix(best=f"{best_f:.3f}", mean=f"{fit_np.mean():.3f}")
+            pbar.set_postfix(best=f"{best_f.mean():.3f}", mean=f"{fit_np.mean():.3f}")
             pbar.update(1)
         if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
             break  # clean stop after a checkpoint; --resume continues from here
+    mngr.wait_until_finished()
     if pbar is not None:
         pbar.close()
     mngr.close()
-    if refine_steps and len(rows) == gens:
+    best_full = prob.full_vector(best_z)
+    best_mean = float(best_f.mean())
+    if refine_steps and len(rows) == gens and R == 1:
         from mjx_walk.optim import grad
 
-        ref = grad.refine(prob, best_z, steps=refine_steps, lr=refine_lr)
-        z_ref = jnp.asarray(ref["z"][None], jnp.float32)
-        f_ref = float(np.asarray(prob.sharded_evaluate(None)(z_ref)[0])[0])
-        report = {"es_best": best_f, "refined": f_ref, "history": ref["history"],
-                  "helped": f_ref > best_f, "steps": refine_steps, "lr": refine_lr}
+        ref = grad.refine(prob, best_z[0], steps=refine_steps, lr=refine_lr)
+        z_ref = jnp.asarray(ref["z"][None, None], jnp.float32)
+        f_ref = float(np.asarray(prob.sharded_evaluate(None)(z_ref)[0])[0, 0])
+        report = {"es_best": best_mean, "refined": f_ref, "history": ref["history"],
+                  "helped": f_ref > best_mean, "steps": refine_steps, "lr": refine_lr}
         policy_io.atomic_write_text(out / "refine.json", json.dumps(report, indent=1))
-        if f_ref > best_f:
-            best_f, best_z = f_ref, np.asarray(ref["z"], dtype=np.float64)
-            policy_io.save_policy(out / "policy.npz", prob.params_of(best_z),
+        if f_ref > best_mean:
+            best_mean, best_full = f_ref, prob.full_vector(ref["z"][None])
+            policy_io.save_policy(out / "policy.npz", prob.params_from_vector(best_full),
                                   {"optimiser": f"evosax {cfg['strategy']} + forward-mode Adam",
-                                   "seed": seed, "fitness": best_f})
+                                   "seed": seed, "fitness": best_mean})
     done = len(rows)
-    return {"fitness_best": best_f, "generations": done, "env_steps": steps_per_gen * done,
-            "wall_s": time.perf_counter() - t0, "params": prob.params_of(best_z), "rows": rows}
+    return {"fitness_best": best_mean, "generations": done, "env_steps": steps_per_gen * done,
+            "wall_s": time.perf_counter() - t0, "params": prob.params_from_vector(best_full),
+            "rows": rows}
 
 
-def best_from_run(run: str | Path, base: dict) -> tuple[dict, dict]:
-    """The best candidate of a train-es run folder (from its latest checkpoint)."""
+def best_from_run(run: str | Path, base: dict | None = None) -> tuple[dict, dict]:
+    """The best policy of a train-es run folder, exactly (the full parameter vector stored in its
+    latest checkpoint; ``base`` only supplies the entries the run did not tune)."""
     import orbax.checkpoint as ocp
 
     run = Path(run).resolve()
@@ -306,10 +408,8 @@ def best_from_run(run: str | Path, base: dict) -> tuple[dict, dict]:
     if step is None:
         raise FileNotFoundError(f"no checkpoint in {run / 'checkpoints'}")
     ck = mngr.restore(step)
-    z = np.asarray(ck["best_z"], dtype=np.float64)
-    x = np.clip(P.flatten(base, names) + z * P.flat_scale(names), *P.flat_bounds(names))
+    x = np.asarray(ck["best_x"], dtype=np.float64)
+    base = base if base is not None else default_base()
     return P.unflatten(np, x, base, names), {"optimiser": f"evosax {cfg['strategy']}",
                                              "run": str(run), "generation": int(step),
-                                             "fitness": float(ck["best_f"])}
-
-
+                                             "fitness": float(np.mean(ck["best_f"]))}

@@ -1,7 +1,10 @@
 """Fitness of a candidate from its per-episode metrics: named terms, weights in the config.
 
 Every term is "higher is better" and roughly in [-1, 1] per episode; the fitness of a candidate is
-the weighted sum of the terms averaged over all its episodes (cells x seeds). Pure jax.numpy/numpy.
+the weighted sum of the terms averaged over all its episodes (cells x seeds). Each term asks for
+one bound of the grid's acceptance test (issue 10): no fall, speed within 10 % of the command
+over the last 5 s (after the start transient), stance knee <= 10 deg, cadence <= 2.5 steps/s,
+plus effort. Pure jax.numpy/numpy.
 """
 
 from __future__ import annotations
@@ -10,26 +13,61 @@ from typing import Any
 
 from mjx_walk.arrays import namespace
 
+KNEE_OK_DEG = 8.0  # stance-knee flexion free of cost (the acceptance bound is 10 deg)
+CADENCE_OK = 2.3  # steps/s free of cost (the acceptance bound is 2.5)
+
 DEFAULT_WEIGHTS = {
     "survival": 3.0,  # fraction of the episode before a fall
-    "speed": 2.0,  # 1 - |mean speed - command| / command, floored at -1
+    "speed": 2.0,  # 1 - |mean speed - command| / command over the last 5 s, floored at -1
+    "speed_ok": 1.0,  # 1 where the mean speed is within 10 % of the command (and no fall)
     "cot": 0.3,  # minus the cost of transport (capped at 2)
-    "knee": 0.5,  # minus the stance-knee flexion beyond 15 deg, per 15 deg
+    "knee": 0.5,  # minus the mean stance-knee flexion beyond KNEE_OK_DEG, per 10 deg
+    "cadence": 0.5,  # minus the cadence beyond CADENCE_OK, per step/s
     "torque": 0.3,  # minus the mean squared normalised joint torque
 }
+
+
+def _survival(s, cmd, duration, xp):
+    return xp.where(s["fell"], s["fall_time_s"], duration) / duration
+
+
+def _speed_err(s, cmd, xp):
+    return xp.abs(s["mean_speed"] - cmd) / xp.maximum(cmd, 0.1)
+
+
+def _speed(s, cmd, duration, xp):
+    return xp.where(s["fell"], -1.0, xp.maximum(1.0 - _speed_err(s, cmd, xp), -1.0))
+
+
+def _speed_ok(s, cmd, duration, xp):
+    return xp.where(s["fell"] | (_speed_err(s, cmd, xp) > 0.1), 0.0, 1.0)
+
+
+def _cot(s, cmd, duration, xp):
+    return -xp.minimum(xp.where(s["fell"], 2.0, s["cost_of_transport"]), 2.0)
+
+
+def _knee(s, cmd, duration, xp):
+    return -xp.maximum(s["mean_stance_knee_deg"] - KNEE_OK_DEG, 0.0) / 10.0
+
+
+def _cadence(s, cmd, duration, xp):
+    c = xp.where(s["fell"], CADENCE_OK + 1.0, s["cadence_steps_per_s"])
+    return -xp.maximum(c - CADENCE_OK, 0.0)
+
+
+def _torque(s, cmd, duration, xp):
+    return -s["torque_use"]
+
+
+TERMS = {"survival": _survival, "speed": _speed, "speed_ok": _speed_ok, "cot": _cot,
+         "knee": _knee, "cadence": _cadence, "torque": _torque}
 
 
 def terms(summary: dict, speed_cmd: Any, duration: float) -> dict:
     """Per-episode fitness terms from a metric summary (any leading axes)."""
     xp = namespace(summary["mean_speed"])
-    fell = summary["fell"]
-    alive = xp.where(fell, summary["fall_time_s"], duration) / duration
-    err = xp.abs(summary["mean_speed"] - speed_cmd) / xp.maximum(speed_cmd, 0.1)
-    speed = xp.where(fell, -1.0, xp.maximum(1.0 - err, -1.0))
-    cot = -xp.minimum(xp.where(fell, 2.0, summary["cost_of_transport"]), 2.0)
-    knee = -xp.maximum(summary["mean_stance_knee_deg"] - 15.0, 0.0) / 15.0
-    torque = -summary["torque_use"]
-    return {"survival": alive, "speed": speed, "cot": cot, "knee": knee, "torque": torque}
+    return {k: f(summary, speed_cmd, duration, xp) for k, f in TERMS.items()}
 
 
 def aggregate(term_values: dict, weights: dict, axis: int = -1) -> tuple[Any, dict]:

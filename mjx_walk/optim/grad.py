@@ -20,11 +20,12 @@ from mjx_walk.optim import es
 
 
 def objective(prob: es.Problem) -> Callable:
-    """``f(z) -> fitness`` (scalar) for one normalised vector z (D,), jittable."""
+    """``f(z) -> fitness`` (scalar) for one normalised vector z (D,) of a one-region problem,
+    jittable."""
 
     def f(z):
-        fit, _ = prob.evaluate(z[None, :])
-        return fit[0]
+        fit, _ = prob.evaluate(z[None, None, :])
+        return fit[0, 0]
 
     return f
 

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# One chunk of the grid campaign on the GPU machine (from the repo root):
+#   experiments/gpu_chunk.sh BUDGET_S [POPSIZE]
+# Carry .whl and (after the first chunk) runs/grid_campaign.tgz; everything comes back in $OUT:
+# run.tgz (the whole run folder, to carry into the next chunk), policy.npz, metrics.csv,
+# chunks.jsonl, machine.txt.
+set -u
+budget=${1:-420}; pop=${2:-}
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+  --target .site .whl/*.whl && export PYTHONPATH=$PWD/.site:$PWD || exit 1
+export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
+{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; nproc;
+  python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"; } \
+  > "$OUT/machine.txt" 2>&1
+args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz")
+[ -f runs/grid_campaign.tgz ] && args+=(--unpack runs/grid_campaign.tgz)
+[ -n "$pop" ] && args+=(--popsize "$pop")
+python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -5
+cp runs/grid_campaign/{policy.npz,metrics.csv,chunks.jsonl,config.json} "$OUT/" 2>/dev/null
+tail -3 runs/grid_campaign/metrics.csv | cut -c1-400

@@ -1,0 +1,125 @@
+"""The evidence for the grid claim: a policy over the paper's whole grid, 20 s runs from rest and
+from a walking start, seeds 0, 1, 2, in plain MuJoCo (CPU) and in MJX; plus off-grid commands.
+
+    python experiments/grid_results.py [--policy checkpoints/default.npz]
+        [--out experiments/results] [--backends cpu,mjx] [--duration 20]
+
+Writes ``OUT/grid.json`` ({policy, machine, runs: {cpu: [...], mjx: [...]}, off_grid: [...],
+summary}), ``OUT/grid.md`` (the README's results table) and ``OUT/grid.png`` (heat maps of the CPU
+runs). A run is accepted (:func:`mjx_walk.metrics.acceptance`) when it does not fall, its mean
+speed over the last 5 s is within 10 % of the command, its mean stance-knee flexion is at most
+10 deg and its cadence over the last 5 s at most 2.5 steps/s.
+"""
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from mjx_walk.metrics import acceptance
+from mjx_walk.policy_io import atomic_write_text
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_grid(policy: str, backend: str, speeds: str, slopes: str, duration: float, start: str,
+             seeds: int) -> list[dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "g.json"
+        cmd = [sys.executable, "-m", "mjx_walk.cli", "grid", "--policy", policy, "--backend",
+               backend, "--speeds", speeds, "--slopes", slopes, "--duration", str(duration),
+               "--start", start, "--seeds", str(seeds), "--json", str(out)]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode:
+            raise SystemExit(p.stderr[-2000:])
+        print(p.stdout.splitlines()[-1])
+        return json.loads(out.read_text())
+
+
+def summarize(runs: list[dict]) -> dict:
+    flat = [r for r in runs if r["slope_deg"] == 0.0 and not r["fell"]]
+    by_speed = {}
+    for r in flat:
+        by_speed.setdefault(r["speed_cmd"], []).append(r["mean_step_length_m"])
+    lengths = [float(np.mean(by_speed[v])) for v in sorted(by_speed)]
+    return {
+        "runs": len(runs),
+        "accepted": int(sum(acceptance(r) for r in runs)),
+        "fell": int(sum(r["fell"] for r in runs)),
+        "within_10pct": int(sum((not r["fell"]) and abs(r["mean_speed"] - r["speed_cmd"])
+                                <= 0.1 * r["speed_cmd"] for r in runs)),
+        "max_stance_knee_deg": max(r["mean_stance_knee_deg"] for r in runs),
+        "max_cadence": max(r["cadence_steps_per_s"] for r in runs),
+        "flat_step_length_by_speed": dict(zip([f"{v:g}" for v in sorted(by_speed)], lengths,
+                                              strict=True)),
+        "flat_step_length_rises": bool(np.all(np.diff(lengths) > 0)) if lengths else False,
+    }
+
+
+def table(runs: list[dict]) -> str:
+    speeds = sorted({r["speed_cmd"] for r in runs})
+    slopes = sorted({r["slope_deg"] for r in runs})
+    lines = ["| slope \\ speed (m/s) | " + " | ".join(f"{v:g}" for v in speeds) + " |",
+             "|---|" + "---|" * len(speeds)]
+    for s in slopes:
+        row = []
+        for v in speeds:
+            rs = [r for r in runs if r["speed_cmd"] == v and r["slope_deg"] == s]
+            row.append(f"{sum(acceptance(r) for r in rs)}/{len(rs)}")
+        lines.append(f"| {s:+g} deg | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--policy", default=str(ROOT / "checkpoints" / "default.npz"))
+    ap.add_argument("--out", default=str(ROOT / "experiments" / "results"))
+    ap.add_argument("--backends", default="cpu,mjx")
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--speeds", default="0.2:2.0:0.2")
+    ap.add_argument("--slopes", default="-10:10:5")
+    ap.add_argument("--seeds", type=int, default=3)
+    a = ap.parse_args()
+    out = Path(a.out)
+    runs = {b: run_grid(a.policy, b, a.speeds, a.slopes, a.duration, "both", a.seeds)
+            for b in a.backends.split(",")}
+    off = run_grid(a.policy, "cpu", "0.3:1.9:0.2", "-7.5:7.5:5", a.duration, "both", 1)
+    import jax
+
+    res = {
+        "policy": str(Path(a.policy).relative_to(ROOT)) if Path(a.policy).is_relative_to(ROOT)
+        else a.policy,
+        "machine": f"{platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}",
+        "duration_s": a.duration, "starts": ["rest", "walking"], "seeds": a.seeds,
+        "acceptance": "no fall; mean speed over the last 5 s within 10 % of the command; mean "
+                      "stance-knee flexion <= 10 deg; cadence over the last 5 s <= 2.5 steps/s",
+        "summary": {b: summarize(r) for b, r in runs.items()} | {"off_grid": summarize(off)},
+        "runs": runs,
+        "off_grid": off,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "grid.json", json.dumps(res, indent=1))
+    md = [f"# Grid results: `{res['policy']}`", "",
+          f"{a.duration:g} s runs from rest and from a walking start, seeds 0..{a.seeds - 1}; "
+          f"accepted = {res['acceptance']}.", ""]
+    for b, r in runs.items():
+        s = res["summary"][b]
+        md += [f"## {b}: {s['accepted']}/{s['runs']} runs accepted ({s['fell']} falls, "
+               f"{s['within_10pct']} within 10 %)", "", table(r), ""]
+    s = res["summary"]["off_grid"]
+    md += [f"## off the grid (CPU, speeds 0.3..1.9 x slopes -7.5..7.5, seed 0): "
+           f"{s['accepted']}/{s['runs']} accepted ({s['fell']} falls)", "", table(off), ""]
+    atomic_write_text(out / "grid.md", "\n".join(md))
+    from mjx_walk import plots
+
+    plots.grid_heatmap(runs.get("cpu") or next(iter(runs.values())), out / "grid.png")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
