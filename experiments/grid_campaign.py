@@ -45,6 +45,8 @@ def main() -> None:
     ap.add_argument("--popsize", type=int, default=None)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--generations", type=int, default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
+                    help="override a config key, e.g. --set seeds=2 --set 'push_force=[0,40]'")
     ap.add_argument("--pack", default=None, help="write the run folder to this .tgz at the end")
     ap.add_argument("--unpack", default=None, help="unpack this .tgz (a packed run) first")
     a = ap.parse_args()
@@ -57,6 +59,12 @@ def main() -> None:
     for k in ("popsize", "duration", "generations"):
         if getattr(a, k) is not None:
             cfg[k] = getattr(a, k)
+    for kv in a.set:
+        k, _, v = kv.partition("=")
+        if k not in cfg:
+            raise SystemExit(f"--set: unknown config key {k!r}")
+        cfg[k] = json.loads(v)
+    cfg = es.validate(cfg)
     resume = a.resume and (out / "checkpoints").exists()
     if resume:  # a resumed chunk keeps the run's own config
         cfg = json.loads((out / "config.json").read_text())["config"]

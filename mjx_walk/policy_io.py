@@ -27,6 +27,10 @@ from mjx_walk import params as P
 
 FORMAT = "mjx_walk.policy/2"
 LEGACY_FORMATS = ("mjx_walk.policy/1",)
+# Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
+# (tables over knots), the geometric fall check. Files without the key are version 1.
+CONTROLLER_VERSION = 2
+RUNNABLE_VERSIONS = (1, 2)  # version-1 files are converted (format 1 -> 2) on load
 CONTROLLERS = ("descriptive", "lipm")
 
 
@@ -66,9 +70,10 @@ def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = No
         raise PolicyError("; ".join(errs))
     from mjx_walk.model import model_hash
 
-    m = {"model_hash": model_hash(),
+    m = {"model_hash": model_hash(), "controller_version": CONTROLLER_VERSION,
          "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
-    m.update(meta or {})
+    m.update({k: v for k, v in (meta or {}).items()
+              if k not in ("model_hash", "controller_version", "converted_from")})
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
     buf = io.BytesIO()
     np.savez(buf, format=np.array(FORMAT), controller=np.array(controller),
@@ -99,6 +104,14 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         meta = json.loads(str(data.pop("meta_json")))
     except json.JSONDecodeError as e:
         raise PolicyError(f"policy file {str(path)!r}: meta_json is not JSON ({e})") from None
+    from mjx_walk.model import model_hash
+
+    ver = meta.get("controller_version", 1)
+    mh = meta.get("model_hash")
+    if ver not in RUNNABLE_VERSIONS or (mh is not None and mh != model_hash()):
+        raise PolicyError(
+            f"policy file {str(path)!r} was made for controller_version {ver} on model "
+            f"{mh}; this code runs controller_version {RUNNABLE_VERSIONS} on model {model_hash()}")
     if fmt in LEGACY_FORMATS:
         old = P.legacy_shapes()
         bad = [k for k in data if k in old and np.shape(data[k]) != old[k]]

@@ -11,14 +11,14 @@ from mjx_walk.optim import fitness as F
 
 # Tiny: 2 cells, 1.5 s episodes, population 6; the starting point is deliberately detuned (a
 # deeply bent stance knee, ~29 deg, which the fitness penalises beyond 15 deg) so the untrained
-# policy scores badly and ES has something to find.
+# policy scores badly and ES has something to find (the knee term costs beyond 8 deg).
 CFG = dict(es.PRESETS["quick"], popsize=6, generations=6, duration=1.5, speeds=[0.8, 1.2],
            sigma=2.0, tune=["st_knee", "torso_pd"])
 
 
 def _detuned(default_params):
     p = dict(default_params)
-    p["st_knee"] = np.array([0.5, 0.0, 0.0, 0.0, 0.0])
+    p["st_knee"] = np.full_like(p["st_knee"], 0.5)
     return p
 
 
@@ -92,12 +92,13 @@ def test_resume_rejects_other_config(es_run, default_params):
 def test_fitness_terms_and_weights():
     s = {"fell": np.array([False, True]), "fall_time_s": np.array([-1.0, 2.0]),
          "mean_speed": np.array([0.9, 0.0]), "cost_of_transport": np.array([0.5, 9.0]),
-         "mean_stance_knee_deg": np.array([10.0, 30.0]), "torque_use": np.array([0.1, 0.2])}
+         "mean_stance_knee_deg": np.array([10.0, 30.0]), "torque_use": np.array([0.1, 0.2]),
+         "cadence_steps_per_s": np.array([2.0, 0.0])}
     t = F.terms(s, np.array([1.0, 1.0]), duration=4.0)
     np.testing.assert_allclose(t["survival"], [1.0, 0.5])
     np.testing.assert_allclose(t["speed"], [0.9, -1.0])
     np.testing.assert_allclose(t["cot"], [-0.5, -2.0])
-    np.testing.assert_allclose(t["knee"], [0.0, -1.0])
+    np.testing.assert_allclose(t["knee"], [-0.2, -2.2])
     total, means = F.aggregate(t, {"survival": 2.0, "speed": 1.0})
     np.testing.assert_allclose(total, 2.0 * 0.75 + 1.0 * (-0.05))
     np.testing.assert_allclose(means["torque"], -0.15)
@@ -124,3 +125,29 @@ def test_forward_mode_gradient_matches_finite_differences(default_params):
           - float(f(jnp.asarray(z - eps * v, jnp.float32)))) / (2 * eps)
     assert abs(dv) > 1e-4
     np.testing.assert_allclose(dv, fd, rtol=0.1, atol=2e-3)
+
+
+def test_regions_tune_their_own_speed_and_combine_exactly(tmp_path, default_params):
+    """regions "speed": one CMA-ES per grid speed, each searching only its speed knot's
+    parameters; the combined policy scores, at each speed, exactly what that region's ES
+    reported (on a grid speed only its own knot acts)."""
+    cfg = dict(CFG, popsize=4, generations=2, duration=1.0, speeds=[0.4, 1.2], sigma=1.0,
+               regions="speed", tune=["st_knee", "torso", "knee_pd"])
+    r = es.train_es(tmp_path / "reg", config=copy.deepcopy(cfg), seed=0, progress=False,
+                    base=default_params)
+    prob = es.Problem(cfg, default_params)
+    assert prob.n_regions == 2 and prob.dim == 3 + 3 + 2
+    # region r moves only knot r of each tuned entry
+    p = r["params"]
+    moved = {k: np.flatnonzero(np.any(np.asarray(p[k]) != default_params[k],
+                                      axis=tuple(range(1, np.ndim(p[k])))))
+             for k in cfg["tune"]}
+    knots = {1, 5}  # 0.4 and 1.2 m/s
+    assert set().union(*[set(v.tolist()) for v in moved.values()]) <= knots
+    assert any(len(v) for v in moved.values())
+    for v, idx in ((0.4, 0), (1.2, 1)):
+        one = es.Problem(dict(cfg, speeds=[v], regions="none"), p)
+        f, _ = one.sharded_evaluate(None)(np.zeros((1, 1, one.dim), np.float32))
+        reported = float(r["rows"][-1][f"fitness_best_v{v:g}"])
+        np.testing.assert_allclose(float(np.asarray(f)[0, 0]), reported, rtol=1e-5, atol=1e-5)
+        assert idx in (0, 1)

@@ -61,6 +61,8 @@ def _good(default_params):
     (lambda a: a.update(controller=np.array("neural9")), "unknown controller"),
     (lambda a: a.update(meta_json=np.array("{not json")), "meta_json is not JSON"),
     (lambda a: a.pop("torso"), "missing parameter 'torso'"),
+    (lambda a: a.update(meta_json=np.array('{"model_hash": "0000"}')), "model 0000"),
+    (lambda a: a.update(meta_json=np.array('{"controller_version": 7}')), "controller_version 7"),
     (lambda a: a.update(torso=np.zeros(3)), "has shape"),
     (lambda a: a.update(fp_gain=np.full(P.NV, np.nan)), "non-finite"),
     (lambda a: a.update(extra=np.zeros(2)), "unknown parameter 'extra'"),

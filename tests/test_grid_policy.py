@@ -1,0 +1,22 @@
+"""The shipped policy over the grid (issue 10, item 7): the four corners of the paper's grid and
+0.65 m/s on flat ground, replayed in plain MuJoCo from rest for 10 s, meet the grid's acceptance
+bounds (no fall, speed within 10 % over the last 5 s, stance knee <= 10 deg, cadence <= 2.5)."""
+
+import pytest
+
+from mjx_walk import cpu, metrics, policy_io, scenario
+
+CELLS = [(0.2, -10.0), (0.2, 10.0), (2.0, -10.0), (2.0, 10.0), (0.65, 0.0)]
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return policy_io.load_policy(policy_io.SHIPPED)[0]
+
+
+@pytest.mark.parametrize("speed,slope", CELLS)
+def test_shipped_policy_walks_the_corners_from_rest(runner, shipped, speed, slope):
+    r, _ = cpu.replay_json(runner, shipped, scenario.make(speed, slope, None, "rest", 0), 10.0,
+                           policy="shipped")
+    assert metrics.acceptance(r), {k: r[k] for k in (
+        "fell", "fall_time_s", "mean_speed", "mean_stance_knee_deg", "cadence_steps_per_s")}
