@@ -152,7 +152,10 @@ class _video_renderer:
         except Exception as e:  # no GL context on this machine
             raise UsageError(f"--video needs an OpenGL backend (set MUJOCO_GL=egl or osmesa): "
                              f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
-        self.path, self.frames, self.every = path, [], max(1, int(round(1 / fps / 0.004)))
+        from mjx_walk.episode import CTRL_SUBSTEPS
+
+        ctrl_dt = float(runner.m.opt.timestep) * CTRL_SUBSTEPS  # frames are taken per control step
+        self.path, self.frames, self.every = path, [], max(1, int(round(1 / fps / ctrl_dt)))
         self.cam = mujoco.MjvCamera()
         self.cam.distance, self.cam.azimuth, self.cam.elevation = 3.0, 90.0, -10.0
 
@@ -357,7 +360,15 @@ def cmd_export(a) -> int:
     from mjx_walk import params as P
     from mjx_walk.policy_io import save_policy
 
-    base, meta, kind = _load(a.policy)
+    if a.run:  # exactly the run's best, on top of the run's own starting policy
+        from mjx_walk.optim import es
+
+        try:
+            base, meta = es.best_from_run(a.run)
+        except (FileNotFoundError, ValueError, KeyError) as e:
+            raise UsageError(f"--run: {e}") from None
+    else:
+        base, meta, _ = _load(a.policy)
     if a.ip_tables:
         try:
             with np.load(a.ip_tables, allow_pickle=False) as z:
@@ -370,14 +381,6 @@ def cmd_export(a) -> int:
             raise UsageError("--ip-tables: non-finite values")
         base = dict(base, ip_theta_table=th, ip_push_table=pu, ip_mode=np.array(1.0))
         meta = dict(meta, ip_tables=str(a.ip_tables))
-    if a.run:
-        from mjx_walk.optim import es
-
-        try:
-            base, m2 = es.best_from_run(a.run, base)
-        except (FileNotFoundError, ValueError) as e:
-            raise UsageError(f"--run: {e}") from None
-        meta = dict(meta, **m2)
     save_policy(a.out, base, meta)
     print(f"wrote {a.out}")
     return 0
@@ -469,8 +472,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(fn=fn)
 
     p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")
-    p.add_argument("--policy", default=str(DEFAULT_POLICY), help="base policy")
-    p.add_argument("--run", default=None, help="train-es run folder (its best candidate)")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY),
+                   help="policy to add --ip-tables to (ignored with --run)")
+    p.add_argument("--run", default=None,
+                   help="train-es run folder: export exactly its best candidate")
     p.add_argument("--ip-tables", default=None, help="ip_tables.npz of a train-ip run")
     p.add_argument("--out", required=True)
     p.set_defaults(fn=cmd_export)

@@ -1,7 +1,9 @@
 """The descriptive controller of Kumar & Ruina (section IV), written ONCE for numpy and jax.numpy.
 
 Four parts, all in :func:`step`:
-  1. supervisory state machine over foot contacts (stance leg, touchdown, mid-stance, flight);
+  1. supervisory state machine over foot contacts (stance leg, touchdown, mid-stance); "flight"
+     (no foot on the floor) is only a flag here (``Info.flight``, summed as ``flight_time_s``):
+     the controller keeps its stance assignment and laws through it, it changes no torque;
   2. balance: foot placement from an IP policy (theta_sw, push p) chosen at each mid-stance from
      omega_k, and velocity control by a linear policy from the orbital error to stance-ankle torque;
   3. posture: torso pitch (held by the stance hip), stance knee, swing-knee touchdown angle, each a
@@ -23,9 +25,9 @@ from mjx_walk.arrays import cond
 from mjx_walk.model import RobotSpec
 from mjx_walk.params import at_command
 
-G = 9.81
+G = RobotSpec().gravity
 _SPEC = RobotSpec()  # segment lengths for the swing-leg geometry
-TORQUE_LIMIT = (120.0, 120.0, 80.0)  # hip, knee, ankle (mjx_walk.model.RobotSpec)
+TORQUE_LIMIT = RobotSpec().torque_limits  # N m, actuator order
 N_CANDIDATES = 13  # analytic IP policy: step angles searched around theta*
 SEARCH_HALF_WIDTH = 0.12  # rad
 SWING_TOE_UP = 0.1  # rad of swing-foot dorsiflexion for clearance
@@ -55,7 +57,7 @@ class Info(NamedTuple):
     touchdown: Any  # bool
     foothold: Any  # m: new stance foot position (valid where touchdown)
     theta: Any  # IP angle of the stance leg
-    flight: Any  # bool: no foot on the floor (fault state)
+    flight: Any  # bool: no foot on the floor (a flag for metrics; no control mode of its own)
     stance_knee: Any  # rad: stance knee flexion
 
 
@@ -219,8 +221,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     left = xp.where(st == 0, st_t, sw_t)
     right = xp.where(st == 0, sw_t, st_t)
     lim = xp.asarray(TORQUE_LIMIT)
-    ctrl = xp.clip(xp.concatenate([left, right]), -xp.concatenate([lim, lim]),
-                   xp.concatenate([lim, lim]))
+    ctrl = xp.clip(xp.concatenate([left, right]), -lim, lim)
 
     cs_next = CtrlState(
         stance=st,

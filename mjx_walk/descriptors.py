@@ -99,7 +99,7 @@ def ip_state(xp, obs: Obs, foot_x, slope):
     return theta, theta_dot, xp.sqrt(l2)
 
 
-def orbital(xp, theta, theta_dot, leg, g: float = 9.81):
+def orbital(xp, theta, theta_dot, leg, g: float = robot.RobotSpec().gravity):
     """Orbital parameters of the current stance, per unit mass: energy E (J/kg) and angular
     momentum about the stance foot L (m^2/s). Between stance changes (no ankle torque) the point
     -mass pendulum conserves E; a stance change switches orbits."""

@@ -12,13 +12,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mjx_walk.model import RobotSpec
+
 MAX_STEPS = 160  # touchdowns recorded per episode (60 s at 0.4 s a step needs 150)
 SPEED_TOL = 0.10  # within 10 % of the command
 MEAN_WINDOW_S = 5.0
 PEAK_WINDOW_S = 3.0  # push: peak speed looked for in this window after the push starts
-G = 9.81
+G = RobotSpec().gravity
 NO_PEAK = 1e3  # m/s: the peak accumulator's start value (no sample in the push window yet)
-TAU_MAX = np.array([120.0, 120.0, 80.0, 120.0, 120.0, 80.0])  # actuator limits, N m
+TAU_MAX = np.array(RobotSpec().torque_limits)  # actuator limits, N m
 
 
 KNEE_MAX_DEG = 10.0  # acceptance: mean stance-knee flexion at most this (near straight)

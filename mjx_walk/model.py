@@ -77,6 +77,15 @@ class RobotSpec:
     iterations: int = 4
     ls_iterations: int = 8
 
+    gravity: float = 9.81  # m/s^2, the model's |opt.gravity| (the slope rotates it per env)
+
+    @property
+    def torque_limits(self) -> tuple[float, ...]:
+        """Actuator limits (N m) in actuator order [hip_l, knee_l, ankle_l, hip_r, knee_r,
+        ankle_r]."""
+        leg = (self.hip_torque, self.knee_torque, self.ankle_torque)
+        return leg + leg
+
     @property
     def leg_length(self) -> float:
         """Hip-to-sole length with a straight leg (m)."""

@@ -13,7 +13,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-G = 9.81
+from mjx_walk.model import RobotSpec
+
+G = RobotSpec().gravity
 SPEED_RANGE = (0.0, 2.5)  # m/s accepted by the runners (the paper's grid is 0.2..2.0)
 SLOPE_RANGE_DEG = (-15.0, 15.0)  # deg accepted (the paper's grid is -10..10)
 MAX_PUSH_N = 1000.0

@@ -151,3 +151,23 @@ def test_regions_tune_their_own_speed_and_combine_exactly(tmp_path, default_para
         reported = float(r["rows"][-1][f"fitness_best_v{v:g}"])
         np.testing.assert_allclose(float(np.asarray(f)[0, 0]), reported, rtol=1e-5, atol=1e-5)
         assert idx in (0, 1)
+
+
+@pytest.mark.parametrize("with_base", [True, False])
+def test_export_is_exactly_the_runs_best(tmp_path, default_params, with_base):
+    """`mjx-walk export --run` writes exactly the run's policy.npz, whether the run started from
+    --base or from the default (the shipped policy), whatever --policy says."""
+    from mjx_walk import cli, policy_io
+
+    cfg = dict(CFG, popsize=4, generations=1, duration=0.5, speeds=[1.0])
+    base = _detuned(default_params) if with_base else None
+    es.train_es(tmp_path / "run", config=copy.deepcopy(cfg), seed=0, progress=False, base=base)
+    out = tmp_path / "exported.npz"
+    assert cli.main(["export", "--run", str(tmp_path / "run"), "--out", str(out)]) == 0
+    want, _, _ = policy_io.load_policy(tmp_path / "run" / "policy.npz")
+    got, meta, _ = policy_io.load_policy(out)
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    start = base if with_base else policy_io.load_policy(policy_io.SHIPPED)[0]
+    assert not np.array_equal(got["st_knee"], default_params["st_knee"]) or with_base
+    np.testing.assert_array_equal(got["vel_gain"], start["vel_gain"])  # untuned: from the start

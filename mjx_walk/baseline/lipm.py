@@ -30,7 +30,9 @@ import numpy as np
 import qpsolvers
 import scipy.sparse
 
-G = 9.81
+from mjx_walk.model import RobotSpec
+
+G = RobotSpec().gravity
 
 
 @dataclasses.dataclass(frozen=True)

@@ -26,6 +26,7 @@ import numpy as np
 import qpsolvers
 import scipy.sparse
 
+from mjx_walk.model import RobotSpec
 from mjx_walk.scenario import extra_gravity_force
 
 
@@ -40,7 +41,7 @@ class TSCConfig:
     reg_qdd: float = 1e-4  # regulariser on qddot (1/(rad/s^2)^2)
     reg_tau: float = 1e-5  # regulariser on tau (1/(N m)^2)
     reg_force: float = 1e-6  # regulariser on F (1/N^2)
-    torque_limit: tuple[float, ...] = (120.0, 120.0, 80.0, 120.0, 120.0, 80.0)  # N m
+    torque_limit: tuple[float, ...] = RobotSpec().torque_limits  # N m, actuator order
 
 
 class Task(NamedTuple):

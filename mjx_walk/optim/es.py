@@ -285,6 +285,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
 
     prob = Problem(cfg, base)
+    if not (out / "base.npz").exists():  # the starting policy: export rebuilds the run from it
+        policy_io.save_policy(out / "base.npz", prob.base, {"role": "train-es starting point"})
     es, hp = make_strategy(cfg, prob.dim)
     R = prob.n_regions
     key = jax.random.key(seed)
@@ -325,7 +327,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     t0 = time.perf_counter() - wall0
     steps_per_gen = R * int(cfg["popsize"]) * (prob.n_env // R) * prob.steps_per_episode
     t_call = time.perf_counter()
-    speeds = list(cfg["speeds"]) if R > 1 else []
+    speeds = list(cfg["speeds"]) if region_knots(cfg) else []  # one region per speed
     for g in range(start_gen, gens):
         kg = jax.random.fold_in(key, g)
         k_ask, k_tell = (jax.random.split(k, R) for k in jax.random.split(kg))
@@ -358,7 +360,9 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
                "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3)}
         row.update({f"term_{k}": float(np.asarray(v)[np.arange(R), i].mean())
                     for k, v in means.items()})
-        row.update({f"fitness_best_v{v:g}": float(f) for v, f in zip(speeds, best_f, strict=True)})
+        if speeds:
+            row.update({f"fitness_best_v{v:g}": float(f)
+                        for v, f in zip(speeds, best_f, strict=True)})
         rows.append(row)
         _write_csv(out / "metrics.csv", rows)
         mngr.save(g, args=ocp.args.StandardSave(
@@ -396,8 +400,9 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
 
 
 def best_from_run(run: str | Path, base: dict | None = None) -> tuple[dict, dict]:
-    """The best policy of a train-es run folder, exactly (the full parameter vector stored in its
-    latest checkpoint; ``base`` only supplies the entries the run did not tune)."""
+    """The best policy of a train-es run folder, exactly: the tuned vector stored in its latest
+    checkpoint on top of the run's own starting policy (``base.npz`` in the run folder; ``base``
+    is used only for runs made before that file existed)."""
     import orbax.checkpoint as ocp
 
     run = Path(run).resolve()
@@ -409,7 +414,10 @@ def best_from_run(run: str | Path, base: dict | None = None) -> tuple[dict, dict
         raise FileNotFoundError(f"no checkpoint in {run / 'checkpoints'}")
     ck = mngr.restore(step)
     x = np.asarray(ck["best_x"], dtype=np.float64)
-    base = base if base is not None else default_base()
+    if (run / "base.npz").exists():  # the run's own starting point, exactly
+        base = policy_io.load_policy(run / "base.npz")[0]
+    elif base is None:
+        base = default_base()
     return P.unflatten(np, x, base, names), {"optimiser": f"evosax {cfg['strategy']}",
                                              "run": str(run), "generation": int(step),
                                              "fitness": float(np.mean(ck["best_f"]))}
