@@ -10,7 +10,7 @@ SCRIPT = textwrap.dedent("""
     from mjx_walk.optim import es
     cfg = dict(es.PRESETS["quick"], popsize=4, duration=0.4, speeds=[1.0], start=["walking"])
     prob = es.Problem(cfg)
-    z = 0.3 * np.random.default_rng(0).standard_normal((4, prob.x0.size)).astype(np.float32)
+    z = 0.3 * np.random.default_rng(0).standard_normal((1, 4, prob.dim)).astype(np.float32)
     assert len(jax.devices()) == 4
     f1, m1 = prob.sharded_evaluate(None)(z)
     sh = es.population_sharding()
