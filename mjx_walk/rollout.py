@@ -45,6 +45,17 @@ def _select(pred, a, b):
     return jax.tree_util.tree_map(lambda x, y: jnp.where(pred, x, y), a, b)
 
 
+def _freeze(pred, d_old, d_new):
+    """``d_new`` where ``pred`` is false; else the old state. Only what the next step integrates
+    from is restored (positions, velocities, the solver's warm start): the derived fields of a
+    step from the frozen state describe that state already, and the metrics are masked once
+    fallen. Selecting the whole ``mjx.Data`` every control step cost 7 % of the rollout."""
+    return d_new.replace(
+        qpos=jnp.where(pred, d_old.qpos, d_new.qpos),
+        qvel=jnp.where(pred, d_old.qvel, d_new.qvel),
+        qacc_warmstart=jnp.where(pred, d_old.qacc_warmstart, d_new.qacc_warmstart))
+
+
 def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
     """``f(params, scn, qpos0, qvel0) -> (summary, acc[, log])`` for ONE environment (vmap it).
 
@@ -70,7 +81,7 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
             acc2 = episode.record(jnp, acc, obs, ctrl, info, scn, t_now + dt, dt,
                                   d2.qvel[3:9], diverged=~finite)
             keep = acc2.fell
-            d_next = _select(keep, d, d2)
+            d_next = _freeze(keep, d, d2)
             cs_next = _select(keep, cs, cs2)
             out = (obs.com[0], obs.com_vel[0]) if log_every else None
             return (d_next, cs_next, acc2), out

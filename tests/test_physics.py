@@ -121,24 +121,33 @@ def _call(fn, p, scn, q, v):
 
 
 def test_nan_environment_is_isolated(sim, batch_fn, default_params):
+    """An environment whose physics blows up mid-episode (an absurd 1e9 N push from 0.5 s) is
+    marked fallen at that time, and the others are bit-identical to a run without it."""
     scn, q, v = _batch(sim)
     ref = _call(batch_fn, default_params, scn, q, v)
-    v_bad = v.copy()
-    v_bad[1, 4] = np.nan
-    out = _call(batch_fn, default_params, scn, q, v_bad)
-    assert bool(out["fell"][0, 1])
+    bad = scenario.Scenario(*[np.array(x) for x in scn])
+    bad.push_force[1], bad.push_start[1], bad.push_duration[1] = 1e9, 0.5, 0.5
+    out = _call(batch_fn, default_params, bad, q, v)
+    assert bool(out["fell"][0, 1]) and not bool(ref["fell"][0, 1])
+    assert 0.5 <= float(out["fall_time_s"][0, 1]) < 0.6
+    for k in out:
+        assert np.all(np.isfinite(out[k][0, 1].astype(float))), k
     for k in ref:
         np.testing.assert_array_equal(out[k][0, [0, 2]], ref[k][0, [0, 2]])
 
 
-def test_same_seed_same_result(sim, batch_fn, default_params):
-    scn, q, v = _batch(sim)
-    a = _call(batch_fn, default_params, scn, q, v)
-    q2, v2 = sim.initial_states(scn)
-    b = _call(batch_fn, default_params, scn, q2, v2)
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k])
-    # a different seed changes the initial state
-    s3 = scenario.make(0.6, 0.0, None, "walking", 7)
-    assert not np.allclose(episode.initial_state(s3)[0], episode.initial_state(
-        scenario.make(0.6, 0.0, None, "walking", 0))[0])
+def test_seeds_differ_and_equal_seeds_agree(sim, batch_fn, default_params):
+    """Seeds 1 and 2 perturb the start differently, so their episodes differ; the same seed
+    twice gives bit-identical metrics; seed 0 is the noiseless nominal start."""
+    cells = [scenario.make(0.8, 0.0, None, "walking", k) for k in (1, 2, 1, 0)]
+    scn = scenario.stack(cells)
+    q, v = sim.initial_states(scn)
+    out = _call(batch_fn, default_params, scn, q, v)
+    assert not np.array_equal(q[0], q[1]) and np.array_equal(q[0], q[2])
+    for k in out:
+        np.testing.assert_array_equal(out[k][0, 0], out[k][0, 2])
+    assert out["distance"][0, 0] != out["distance"][0, 1]
+    assert out["distance"][0, 0] != out["distance"][0, 3]
+    nominal, _ = episode.initial_state(cells[3])
+    np.testing.assert_array_equal(nominal, episode.initial_state(
+        scenario.make(0.8, 0.0, None, "walking", 0))[0])
