@@ -13,7 +13,9 @@ export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
   python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"; } \
   > "$OUT/machine.txt" 2>&1
 args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz")
-[ -f runs/grid_campaign.tgz ] && args+=(--unpack runs/grid_campaign.tgz)
+if [ -f runs/grid_campaign.tgz ]; then args+=(--unpack runs/grid_campaign.tgz)
+elif [ -f experiments/results/campaign_base.npz ]; then  # start where the CPU campaign got
+  args+=(--base experiments/results/campaign_base.npz); fi
 [ -n "$pop" ] && args+=(--popsize "$pop")
 python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -5
 cp runs/grid_campaign/{policy.npz,metrics.csv,chunks.jsonl,config.json} "$OUT/" 2>/dev/null

@@ -27,13 +27,18 @@ KNEE_MAX_DEG = 10.0  # acceptance: mean stance-knee flexion at most this (near s
 CADENCE_MAX = 2.5  # acceptance: touchdowns per second at most this (human walking ~1.8-2.2)
 
 
+def accepted(xp, fell, mean_speed, speed_cmd, stance_knee_deg, cadence):
+    """Elementwise: the run walks like the paper's grid asks: no fall, mean speed over the last
+    5 s within 10 % of the command, mean stance-knee flexion <= 10 deg, cadence <= 2.5 steps/s."""
+    err = xp.abs(mean_speed - speed_cmd) / xp.maximum(speed_cmd, 1e-6)
+    return (~fell) & (err <= SPEED_TOL) & (stance_knee_deg <= KNEE_MAX_DEG) & (
+        cadence <= CADENCE_MAX)
+
+
 def acceptance(r: dict) -> bool:
-    """Whether one run (a ``replay``/``grid`` JSON object) walks like the paper's grid asks: no
-    fall, mean speed over the last 5 s within 10 % of the command, mean stance-knee flexion
-    <= 10 deg and cadence <= 2.5 steps/s."""
-    err = abs(r["mean_speed"] - r["speed_cmd"]) / max(r["speed_cmd"], 1e-6)
-    return bool((not r["fell"]) and err <= SPEED_TOL and r["mean_stance_knee_deg"] <= KNEE_MAX_DEG
-                and r["cadence_steps_per_s"] <= CADENCE_MAX)
+    """:func:`accepted` for one run (a ``replay``/``grid`` JSON object)."""
+    return bool(accepted(np, np.bool_(r["fell"]), r["mean_speed"], r["speed_cmd"],
+                         r["mean_stance_knee_deg"], r["cadence_steps_per_s"]))
 
 
 class Acc(NamedTuple):

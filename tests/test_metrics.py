@@ -99,13 +99,14 @@ def test_fitness_terms_on_synthetic_metrics():
                 torque_use=np.array([0.05]))
     base = F.terms(good, np.array([1.0]), 8.0)
     assert float(base["knee"][0]) == 0.0 and float(base["cadence"][0]) == 0.0
-    assert float(base["speed_ok"][0]) == 1.0
+    assert float(base["speed_ok"][0]) == 1.0 and float(base["accepted"][0]) == 1.0
     crouch = F.terms(dict(good, mean_stance_knee_deg=np.array([28.0])), np.array([1.0]), 8.0)
     assert float(crouch["knee"][0]) == -(28.0 - F.KNEE_OK_DEG) / 10.0
-    assert {k for k in base if float(crouch[k][0]) != float(base[k][0])} == {"knee"}
+    assert {k for k in base if float(crouch[k][0]) != float(base[k][0])} == {"knee", "accepted"}
     shuffle = F.terms(dict(good, cadence_steps_per_s=np.array([4.3])), np.array([1.0]), 8.0)
     assert abs(float(shuffle["cadence"][0]) + (4.3 - F.CADENCE_OK)) < 1e-9
-    assert {k for k in base if float(shuffle[k][0]) != float(base[k][0])} == {"cadence"}
+    assert {k for k in base if float(shuffle[k][0]) != float(base[k][0])} == {"cadence",
+                                                                               "accepted"}
     slow = F.terms(dict(good, mean_speed=np.array([0.85])), np.array([1.0]), 8.0)
     assert float(slow["speed_ok"][0]) == 0.0 and abs(float(slow["speed"][0]) - 0.85) < 1e-9
     fell = F.terms(dict(good, fell=np.array([True]), fall_time_s=np.array([2.0])),

@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from mjx_walk.arrays import namespace
+from mjx_walk.metrics import accepted
 
 KNEE_OK_DEG = 8.0  # stance-knee flexion free of cost (the acceptance bound is 10 deg)
 CADENCE_OK = 2.3  # steps/s free of cost (the acceptance bound is 2.5)
@@ -20,9 +21,10 @@ DEFAULT_WEIGHTS = {
     "survival": 3.0,  # fraction of the episode before a fall
     "speed": 2.0,  # 1 - |mean speed - command| / command over the last 5 s, floored at -1
     "speed_ok": 1.0,  # 1 where the mean speed is within 10 % of the command (and no fall)
+    "accepted": 2.0,  # 1 where the run meets every acceptance bound (metrics.accepted)
     "cot": 0.3,  # minus the cost of transport (capped at 2)
-    "knee": 0.5,  # minus the mean stance-knee flexion beyond KNEE_OK_DEG, per 10 deg
-    "cadence": 0.5,  # minus the cadence beyond CADENCE_OK, per step/s
+    "knee": 1.5,  # minus the mean stance-knee flexion beyond KNEE_OK_DEG, per 10 deg
+    "cadence": 1.0,  # minus the cadence beyond CADENCE_OK, per step/s
     "torque": 0.3,  # minus the mean squared normalised joint torque
 }
 
@@ -43,6 +45,12 @@ def _speed_ok(s, cmd, duration, xp):
     return xp.where(s["fell"] | (_speed_err(s, cmd, xp) > 0.1), 0.0, 1.0)
 
 
+def _accepted(s, cmd, duration, xp):
+    ok = accepted(xp, s["fell"], s["mean_speed"], cmd, s["mean_stance_knee_deg"],
+                  s["cadence_steps_per_s"])
+    return xp.where(ok, 1.0, 0.0)
+
+
 def _cot(s, cmd, duration, xp):
     return -xp.minimum(xp.where(s["fell"], 2.0, s["cost_of_transport"]), 2.0)
 
@@ -60,7 +68,8 @@ def _torque(s, cmd, duration, xp):
     return -s["torque_use"]
 
 
-TERMS = {"survival": _survival, "speed": _speed, "speed_ok": _speed_ok, "cot": _cot,
+TERMS = {"survival": _survival, "speed": _speed, "speed_ok": _speed_ok, "accepted": _accepted,
+         "cot": _cot,
          "knee": _knee, "cadence": _cadence, "torque": _torque}
 
 
