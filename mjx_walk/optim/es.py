@@ -17,7 +17,9 @@ import csv
 import io
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -25,8 +27,15 @@ import numpy as np
 from jax.experimental import multihost_utils
 
 from mjx_walk import params as P
-from mjx_walk import policy_io, rollout, scenario
+from mjx_walk import policy_io
 from mjx_walk.optim import fitness as F
+from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc.)
+    Problem,
+    default_base,
+    grid_of,
+    population_sharding,
+    region_knots,
+)
 
 STRATEGIES = ("CMA_ES", "Open_ES", "SNES")
 
@@ -101,143 +110,6 @@ def validate(cfg: dict) -> dict:
     return cfg
 
 
-def grid_of(cfg: dict) -> scenario.Grid:
-    return scenario.Grid(speeds=tuple(cfg["speeds"]), slopes_deg=tuple(cfg["slopes_deg"]),
-                         seeds=int(cfg["seeds"]), push_force=tuple(cfg["push_force"]),
-                         push_start=float(cfg["push_start"]),
-                         push_duration=float(cfg["push_duration"]),
-                         start=tuple(np.atleast_1d(cfg["start"]).tolist()))
-
-
-def population_sharding(n_devices: int | None = None):
-    """A ``NamedSharding`` that splits the population axis (axis 1 of the (R, P, D) candidates)
-    over a 1-D mesh of devices.
-
-    With several GPUs (or hosts, after ``jax.distributed.initialize()``) the candidates of one
-    generation are spread over ``jax.devices()``; each device simulates its slice of candidates
-    x all cells x seeds. None when there is only one device.
-    """
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    devs = jax.devices()[: n_devices or None]
-    if len(devs) < 2:
-        return None
-    mesh = Mesh(np.asarray(devs), ("pop",))
-    return NamedSharding(mesh, PartitionSpec(None, "pop", None))
-
-
-def region_knots(cfg: dict) -> list[int]:
-    """Speed-knot index of each region: ``regions: "speed"`` makes one region per grid speed
-    (each must be a knot of :data:`mjx_walk.params.SPEED_KNOTS`); ``"none"`` one region."""
-    if cfg.get("regions", "none") == "none":
-        return []
-    knots = np.asarray(P.SPEED_KNOTS)
-    out = []
-    for v in cfg["speeds"]:
-        i = int(np.argmin(np.abs(knots - v)))
-        if abs(knots[i] - v) > 1e-6:
-            raise ValueError(f"regions 'speed': speed {v} is not a knot {P.SPEED_KNOTS}")
-        out.append(i)
-    if len(set(out)) != len(out):
-        raise ValueError("regions 'speed': speeds must be distinct")
-    return out
-
-
-class Problem:
-    """Maps normalised vectors z (R, P, D) to fitness (R, P) with one batched MJX call.
-
-    R regions, each with its own ES: region r searches the D parameters ``idx[r]`` (indices into
-    the flat tunable vector) on its own scenarios. ``regions: "none"``: R = 1, every tunable
-    parameter, every cell. ``regions: "speed"``: one region per grid speed, searching the
-    parameters of that speed knot (:func:`mjx_walk.params.region_indices`) on that speed's
-    slopes x seeds; on a grid speed only its knot acts, so the regions' bests combine exactly.
-    The search space is normalised: ``x = clip(x0 + z * scale, low, high)``.
-    """
-
-    def __init__(self, cfg: dict, base: dict | None = None, sim: rollout.Sim | None = None):
-        self.cfg = cfg
-        self.names = tuple(cfg["tune"])
-        self.base = base if base is not None else default_base()
-        self.lo, self.hi = P.flat_bounds(self.names)
-        self.x0 = np.clip(P.flatten(self.base, self.names), self.lo, self.hi)
-        self.scale = P.flat_scale(self.names)
-        knots = region_knots(cfg)
-        if knots:
-            self.idx = np.stack([P.region_indices(k, self.names) for k in knots])
-        else:
-            self.idx = np.arange(self.x0.size)[None, :]
-        self.n_regions, self.dim = self.idx.shape
-        self.sim = sim or rollout.Sim()
-        self.duration = float(cfg["duration"])
-        self.scn = grid_of(cfg).scenarios()
-        n = int(np.asarray(self.scn.speed).shape[0])
-        self.n_env = n
-        per = n // self.n_regions  # scenarios are speed-major: region r is a contiguous block
-        q, v = self.sim.initial_states(self.scn)
-        shape = (self.n_regions, per)
-        self._q = jnp.asarray(q.reshape(shape + (-1,)), jnp.float32)
-        self._v = jnp.asarray(v.reshape(shape + (-1,)), jnp.float32)
-        self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape))
-                                        for x in self.scn])
-        self._rollout = rollout.make_batch_rollout(self.sim, self.duration, regions=True,
-                                                   jit=False)
-        self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
-        self.weights = dict(cfg["weights"])
-        self.steps_per_episode = int(round(self.duration / float(self.sim.m.opt.timestep)))
-
-    def full_vector(self, z) -> np.ndarray:
-        """The flat tunable vector (Dfull,) that combines each region's z (R, D) (numpy)."""
-        z = np.asarray(z, dtype=np.float64).reshape(self.n_regions, self.dim)
-        x = self.x0.copy()
-        for r in range(self.n_regions):
-            i = self.idx[r]
-            x[i] = np.clip(self.x0[i] + z[r] * self.scale[i], self.lo[i], self.hi[i])
-        return x
-
-    def params_from_vector(self, x) -> dict:
-        """A full parameter dict (numpy) from a flat tunable vector."""
-        return P.unflatten(np, np.asarray(x, dtype=np.float64), self.base, self.names)
-
-    def params_of(self, z):
-        """Parameter dict with leading axes (R, P) for normalised vectors z (R, P, D) (jax)."""
-        idx = jnp.asarray(self.idx)
-        x0, sc = jnp.asarray(self.x0, jnp.float32), jnp.asarray(self.scale, jnp.float32)
-        lo, hi = jnp.asarray(self.lo, jnp.float32), jnp.asarray(self.hi, jnp.float32)
-
-        def one_region(zr, ir):  # (P, D), (D,) -> (P, Dfull)
-            vals = jnp.clip(x0[ir] + zr * sc[ir], lo[ir], hi[ir])
-            return jnp.broadcast_to(x0, (zr.shape[0], x0.size)).at[:, ir].set(vals)
-
-        x = jax.vmap(one_region)(z, idx)
-        out = P.unflatten(jnp, x, self._base_j, self.names)
-        lead = z.shape[:-1]
-        return {k: (v if k in self.names else jnp.broadcast_to(v, lead + np.shape(v)))
-                for k, v in out.items()}
-
-    def sharded_evaluate(self, sharding=None):
-        """``jit(evaluate)``, with the population axis of z split over ``sharding``'s devices
-        (P must be a multiple of the device count). Results equal one device's up to float
-        reassociation: candidates are independent, so nothing is reduced across devices."""
-        if sharding is None:
-            return jax.jit(self.evaluate)
-        out = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec(None, "pop"))
-        return jax.jit(self.evaluate, in_shardings=(sharding,), out_shardings=(out, out))
-
-    def evaluate(self, z):
-        """(fitness (R, P), per-term means dict of (R, P)) for z of shape (R, P, D), on device."""
-        summary = self._rollout(self.params_of(z), self._scn, self._q, self._v)
-        t = F.terms(summary, self._scn.speed[:, None, :], self.duration)
-        return F.aggregate(t, self.weights, axis=-1)
-
-
-def default_base() -> dict:
-    """Where a search starts unless told otherwise: the shipped policy (hand-set defaults if it
-    is missing)."""
-    if policy_io.SHIPPED.exists():
-        return policy_io.load_policy(policy_io.SHIPPED)[0]
-    return P.default_params()
-
-
 def make_strategy(cfg: dict, dim: int):
     from evosax.algorithms import CMA_ES, SNES, Open_ES
 
@@ -256,21 +128,146 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     policy_io.atomic_write_text(path, buf.getvalue())
 
 
+class Checkpoint(NamedTuple):
+    """Everything a run needs to continue exactly: the R ES states, each region's best so far,
+    the wall time used, the starting vector and the best full vector (for exact export)."""
+
+    state: Any
+    best_f: np.ndarray  # (R,)
+    best_z: np.ndarray  # (R, D)
+    wall: float
+    x0: np.ndarray  # (Dfull,)
+    best_x: np.ndarray  # (Dfull,)
+
+    def as_dict(self) -> dict:
+        return {"state": self.state, "best_f": np.asarray(self.best_f),
+                "best_z": np.asarray(self.best_z), "wall": np.float64(self.wall),
+                "x0": np.asarray(self.x0), "best_x": np.asarray(self.best_x)}
+
+
+def train(
+    prob: Problem,
+    *,
+    seed: int = 0,
+    # --- resuming ---------------------------------------------------------------------------
+    start: tuple[int, Checkpoint] | None = None,
+    # --- reporting (all optional, Brax style) -------------------------------------------------
+    progress_fn: Callable[[dict], None] = lambda row: None,
+    policy_params_fn: Callable[[int, dict, float], None] = lambda g, params, fit: None,
+    checkpoint_fn: Callable[[int, Checkpoint], None] = lambda g, ck: None,
+    time_budget_s: float | None = None,
+) -> tuple[dict, dict]:
+    """The ES loop: ``cfg["generations"]`` generations of R independent ES (one per region).
+
+    Args:
+      prob: the problem (config, regions, base, scenarios); its ``cfg`` sets the strategy,
+        population P (a multiple of the device count when sharded) and generations.
+      seed: master seed; generation g draws from ``fold_in(key(seed), g)``, so a run resumed
+        from generation g's checkpoint continues exactly.
+      start: ``(first generation, Checkpoint)`` to resume from.
+      progress_fn: called with one metrics row per generation (``iteration``, ``fitness_best``
+        (mean over regions of each region's best), ``fitness_mean``, ``env_steps``, ``wall_s``,
+        ``term_<name>`` per fitness term, ``fitness_best_v<speed>`` per region).
+      policy_params_fn: called with (generation, full params, fitness) when a best improves.
+      checkpoint_fn: called with (generation, Checkpoint) after every generation.
+      time_budget_s: stop after the first generation that ends past this wall time.
+
+    Returns:
+      ``(params, metrics)``: the best full parameter dict (every region's best combined) and
+      ``{"fitness_best", "generations", "env_steps", "wall_s", "rows", "best_z", "best_f"}``.
+    """
+    cfg = prob.cfg
+    es, hp = make_strategy(cfg, prob.dim)
+    R = prob.n_regions
+    key = jax.random.key(seed)
+    init = jax.vmap(lambda k: es.init(k, jnp.zeros(prob.dim), hp))
+    state = init(jax.random.split(jax.random.fold_in(key, 10**6), R))
+    sharding = population_sharding(cfg.get("devices"))
+    if sharding is not None and int(cfg["popsize"]) % len(sharding.mesh.devices.flat):
+        raise ValueError("popsize must be a multiple of the device count to shard it")
+    eval_fn = prob.sharded_evaluate(sharding)
+    ask = jax.jit(jax.vmap(es.ask, in_axes=(0, 0, None)))
+    tell = jax.jit(jax.vmap(es.tell, in_axes=(0, 0, 0, 0, None)))
+
+    best_f, best_z = np.full(R, -np.inf), np.zeros((R, prob.dim))
+    first, wall0 = 0, 0.0
+    if start is not None:
+        first, ck = start
+        if not np.allclose(np.asarray(ck.x0), prob.x0):
+            raise ValueError("--resume: the run started from another base policy")
+        state, wall0 = ck.state, ck.wall
+        best_f, best_z = np.asarray(ck.best_f), np.asarray(ck.best_z)
+    gens = int(cfg["generations"])
+    steps_per_gen = R * int(cfg["popsize"]) * (prob.n_env // R) * prob.steps_per_episode
+    speeds = list(cfg["speeds"]) if region_knots(cfg) else []  # one region per speed
+    t0 = time.perf_counter() - wall0
+    t_call = time.perf_counter()
+    rows, done = [], first
+    for g in range(first, gens):
+        kg = jax.random.fold_in(key, g)
+        k_ask, k_tell = (jax.random.split(k, R) for k in jax.random.split(kg))
+        z, state = ask(k_ask, state, hp)
+        if sharding is None:
+            fit, means = eval_fn(z)
+        else:  # every process holds the same z; each device simulates its slice of it
+            z_np = np.asarray(z)
+            zg = jax.make_array_from_callback(z_np.shape, sharding, lambda idx, a=z_np: a[idx])
+            fit, means = jax.tree_util.tree_map(
+                lambda a: jnp.asarray(multihost_utils.process_allgather(a, tiled=True)),
+                eval_fn(zg))
+        fit = jnp.where(jnp.isfinite(fit), fit, -1e6)
+        state, _ = tell(k_tell, z, -fit, state, hp)  # evosax minimises
+        fit_np, z_np = np.asarray(fit), np.asarray(z, dtype=np.float64)  # one host sync
+        i = np.argmax(fit_np, axis=1)  # best candidate of each region this generation
+        gen_best = fit_np[np.arange(R), i]
+        better = gen_best > best_f
+        if better.any():
+            best_f = np.where(better, gen_best, best_f)
+            best_z = np.where(better[:, None], z_np[np.arange(R), i], best_z)
+            policy_params_fn(g, prob.params_from_vector(prob.full_vector(best_z)),
+                             float(best_f.mean()))
+        wall = time.perf_counter() - t0
+        row = {"iteration": g, "fitness_best": float(best_f.mean()),
+               "fitness_mean": float(fit_np.mean()), "fitness_gen_best": float(gen_best.mean()),
+               "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3)}
+        row.update({f"term_{k}": float(np.asarray(v)[np.arange(R), i].mean())
+                    for k, v in means.items()})
+        if speeds:
+            row.update({f"fitness_best_v{v:g}": float(f)
+                        for v, f in zip(speeds, best_f, strict=True)})
+        rows.append(row)
+        progress_fn(row)
+        checkpoint_fn(g, Checkpoint(state, best_f, best_z, wall, prob.x0,
+                                    prob.full_vector(best_z)))
+        done = g + 1
+        if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
+            break  # clean stop after a checkpoint; resuming continues from here
+    best_full = prob.full_vector(best_z)
+    return prob.params_from_vector(best_full), {
+        "fitness_best": float(best_f.mean()), "generations": done,
+        "env_steps": steps_per_gen * done, "wall_s": time.perf_counter() - t0, "rows": rows,
+        "best_z": best_z, "best_f": best_f}
+
+
 def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resume: bool = False,
              progress: bool = True, base: dict | None = None,
              time_budget_s: float | None = None, refine_steps: int = 0,
              refine_lr: float = 0.02) -> dict:
-    """Run ES; returns ``{"fitness_best", "generations", "env_steps", "wall_s", "params"}``.
+    """:func:`train` with a run folder: ``config.json`` (first), ``base.npz`` (the starting
+    policy), orbax checkpoints every generation (asynchronous), ``metrics.csv``, ``policy.npz``
+    (best so far, atomic), a tqdm bar. Returns ``{"fitness_best", "generations", "env_steps",
+    "wall_s", "params", "rows"}``.
 
     Args:
-      out: run folder (config.json, checkpoints/, metrics.csv, policy.npz).
-      config: a config dict (see ``PRESETS``); seed: master seed;
+      out: run folder. config: a config dict (see ``PRESETS``); seed: master seed;
       resume: continue from the latest checkpoint in ``out`` (config.json must match).
+      base: starting policy (default: the shipped policy).
       time_budget_s: stop cleanly (after a checkpoint) once this much wall time has passed in
         this call; ``--resume`` continues exactly where it stopped.
-      refine_steps: after the last generation, this many forward-mode gradient (Adam) steps
-        from the best candidate (:func:`mjx_walk.optim.grad.refine`); ``refine.json`` reports
-        whether it helped, and ``policy.npz`` takes the refined point only if it is better.
+      refine_steps: after the last generation of a one-region run, this many forward-mode
+        gradient (Adam) steps from the best candidate (:func:`mjx_walk.optim.grad.refine`);
+        ``refine.json`` reports whether it helped, and ``policy.npz`` takes the refined point
+        only if it is better.
     """
     import orbax.checkpoint as ocp
 
@@ -287,116 +284,73 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     prob = Problem(cfg, base)
     if not (out / "base.npz").exists():  # the starting policy: export rebuilds the run from it
         policy_io.save_policy(out / "base.npz", prob.base, {"role": "train-es starting point"})
-    es, hp = make_strategy(cfg, prob.dim)
-    R = prob.n_regions
-    key = jax.random.key(seed)
-    init = jax.vmap(lambda k: es.init(k, jnp.zeros(prob.dim), hp))
-    state = init(jax.random.split(jax.random.fold_in(key, 10**6), R))
-    sharding = population_sharding(cfg.get("devices"))
-    if sharding is not None and int(cfg["popsize"]) % len(sharding.mesh.devices.flat):
-        raise ValueError("popsize must be a multiple of the device count to shard it")
-    eval_fn = prob.sharded_evaluate(sharding)
-    ask = jax.jit(jax.vmap(es.ask, in_axes=(0, 0, None)))
-    tell = jax.jit(jax.vmap(es.tell, in_axes=(0, 0, 0, 0, None)))
-
     mngr = ocp.CheckpointManager(out / "checkpoints",
                                  options=ocp.CheckpointManagerOptions(max_to_keep=3))
     rows: list[dict] = []
-    best_f, best_z = np.full(R, -np.inf), np.zeros((R, prob.dim))
-    start_gen, wall0 = 0, 0.0
+    start = None
     if resume and mngr.latest_step() is not None:
         step = mngr.latest_step()
-        tmpl = {"state": state, "best_f": best_f, "best_z": best_z, "wall": np.float64(0),
-                "x0": prob.x0, "best_x": prob.x0}
+        es_, hp = make_strategy(cfg, prob.dim)
+        state0 = jax.vmap(lambda k: es_.init(k, jnp.zeros(prob.dim), hp))(
+            jax.random.split(jax.random.key(0), prob.n_regions))
+        tmpl = Checkpoint(state0, np.zeros(prob.n_regions), np.zeros((prob.n_regions, prob.dim)),
+                          0.0, prob.x0, prob.x0).as_dict()
         ck = mngr.restore(step, args=ocp.args.StandardRestore(tmpl))
-        state, best_f, best_z = ck["state"], np.asarray(ck["best_f"]), np.asarray(ck["best_z"])
-        if not np.allclose(np.asarray(ck["x0"]), prob.x0):
-            raise ValueError("--resume: the run started from another base policy")
-        wall0 = float(ck["wall"])
-        start_gen = step + 1
+        start = (step + 1, Checkpoint(ck["state"], ck["best_f"], ck["best_z"], float(ck["wall"]),
+                                      ck["x0"], ck["best_x"]))
         if (out / "metrics.csv").exists():
             with open(out / "metrics.csv") as f:
                 rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= step]
 
-    gens = int(cfg["generations"])
     pbar = None
     if progress:
         from tqdm import tqdm
 
-        pbar = tqdm(total=gens, initial=start_gen, desc="train-es", unit="gen")
-    t0 = time.perf_counter() - wall0
-    steps_per_gen = R * int(cfg["popsize"]) * (prob.n_env // R) * prob.steps_per_episode
-    t_call = time.perf_counter()
-    speeds = list(cfg["speeds"]) if region_knots(cfg) else []  # one region per speed
-    for g in range(start_gen, gens):
-        kg = jax.random.fold_in(key, g)
-        k_ask, k_tell = (jax.random.split(k, R) for k in jax.random.split(kg))
-        z, state = ask(k_ask, state, hp)
-        if sharding is None:
-            fit, means = eval_fn(z)
-        else:  # every process holds the same z; each device simulates its slice of it
-            z_np = np.asarray(z)
-            zg = jax.make_array_from_callback(z_np.shape, sharding, lambda idx, a=z_np: a[idx])
-            fit, means = jax.tree_util.tree_map(
-                lambda a: jnp.asarray(multihost_utils.process_allgather(a, tiled=True)),
-                eval_fn(zg))
-        fit = jnp.where(jnp.isfinite(fit), fit, -1e6)
-        state, _ = tell(k_tell, z, -fit, state, hp)  # evosax minimises
-        fit_np, z_np = np.asarray(fit), np.asarray(z, dtype=np.float64)
-        i = np.argmax(fit_np, axis=1)  # best candidate of each region this generation
-        gen_best = fit_np[np.arange(R), i]
-        better = gen_best > best_f
-        if better.any():
-            best_f = np.where(better, gen_best, best_f)
-            best_z = np.where(better[:, None], z_np[np.arange(R), i], best_z)
-            meta = {"optimiser": f"evosax {cfg['strategy']}", "seed": seed, "generation": g,
-                    "fitness": float(best_f.mean()), "regions": cfg.get("regions", "none"),
-                    "grid": {k: cfg[k] for k in ("speeds", "slopes_deg")}}
-            policy_io.save_policy(out / "policy.npz",
-                                  prob.params_from_vector(prob.full_vector(best_z)), meta)
-        wall = time.perf_counter() - t0
-        row = {"iteration": g, "fitness_best": float(best_f.mean()),
-               "fitness_mean": float(fit_np.mean()), "fitness_gen_best": float(gen_best.mean()),
-               "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3)}
-        row.update({f"term_{k}": float(np.asarray(v)[np.arange(R), i].mean())
-                    for k, v in means.items()})
-        if speeds:
-            row.update({f"fitness_best_v{v:g}": float(f)
-                        for v, f in zip(speeds, best_f, strict=True)})
+        pbar = tqdm(total=int(cfg["generations"]), initial=start[0] if start else 0,
+                    desc="train-es", unit="gen")
+
+    def progress_fn(row):
         rows.append(row)
         _write_csv(out / "metrics.csv", rows)
-        mngr.save(g, args=ocp.args.StandardSave(
-            {"state": state, "best_f": best_f, "best_z": best_z, "wall": np.float64(wall),
-             "x0": prob.x0, "best_x": prob.full_vector(best_z)}))
         if pbar is not None:
-            pbar.set_postfix(best=f"{best_f.mean():.3f}", mean=f"{fit_np.mean():.3f}")
+            pbar.set_postfix(best=f"{row['fitness_best']:.3f}", mean=f"{row['fitness_mean']:.3f}")
             pbar.update(1)
-        if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
-            break  # clean stop after a checkpoint; --resume continues from here
+
+    def policy_params_fn(g, params, fit):
+        meta = {"optimiser": f"evosax {cfg['strategy']}", "seed": seed, "generation": g,
+                "fitness": fit, "regions": cfg["regions"],
+                "grid": {k: cfg[k] for k in ("speeds", "slopes_deg")}}
+        policy_io.save_policy(out / "policy.npz", params, meta)
+
+    def checkpoint_fn(g, ck):  # asynchronous: the next save (or close) waits for this one
+        mngr.save(g, args=ocp.args.StandardSave(ck.as_dict()))
+
+    params, res = train(prob, seed=seed, start=start, progress_fn=progress_fn,
+                        policy_params_fn=policy_params_fn, checkpoint_fn=checkpoint_fn,
+                        time_budget_s=time_budget_s)
     mngr.wait_until_finished()
+    mngr.close()
     if pbar is not None:
         pbar.close()
-    mngr.close()
-    best_full = prob.full_vector(best_z)
-    best_mean = float(best_f.mean())
-    if refine_steps and len(rows) == gens and R == 1:
+    best_mean = res["fitness_best"]
+    if refine_steps and len(rows) == int(cfg["generations"]) and prob.n_regions == 1:
         from mjx_walk.optim import grad
 
-        ref = grad.refine(prob, best_z[0], steps=refine_steps, lr=refine_lr)
+        ref = grad.refine(prob, res["best_z"][0], steps=refine_steps, lr=refine_lr)
         z_ref = jnp.asarray(ref["z"][None, None], jnp.float32)
         f_ref = float(np.asarray(prob.sharded_evaluate(None)(z_ref)[0])[0, 0])
         report = {"es_best": best_mean, "refined": f_ref, "history": ref["history"],
                   "helped": f_ref > best_mean, "steps": refine_steps, "lr": refine_lr}
         policy_io.atomic_write_text(out / "refine.json", json.dumps(report, indent=1))
         if f_ref > best_mean:
-            best_mean, best_full = f_ref, prob.full_vector(ref["z"][None])
-            policy_io.save_policy(out / "policy.npz", prob.params_from_vector(best_full),
+            best_mean = f_ref
+            params = prob.params_from_vector(prob.full_vector(ref["z"][None]))
+            policy_io.save_policy(out / "policy.npz", params,
                                   {"optimiser": f"evosax {cfg['strategy']} + forward-mode Adam",
                                    "seed": seed, "fitness": best_mean})
-    done = len(rows)
-    return {"fitness_best": best_mean, "generations": done, "env_steps": steps_per_gen * done,
-            "wall_s": time.perf_counter() - t0, "params": prob.params_from_vector(best_full),
-            "rows": rows}
+    env_steps = int(float(rows[-1]["env_steps"])) if rows else 0
+    return {"fitness_best": best_mean, "generations": len(rows), "env_steps": env_steps,
+            "wall_s": res["wall_s"], "params": params, "rows": rows}
 
 
 def best_from_run(run: str | Path, base: dict | None = None) -> tuple[dict, dict]:

@@ -16,10 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mjx_walk.optim import es
+from mjx_walk.optim.problem import Problem
 
 
-def objective(prob: es.Problem) -> Callable:
+def objective(prob: Problem) -> Callable:
     """``f(z) -> fitness`` (scalar) for one normalised vector z (D,) of a one-region problem,
     jittable."""
 
@@ -30,7 +30,7 @@ def objective(prob: es.Problem) -> Callable:
     return f
 
 
-def gradient(prob: es.Problem, z: np.ndarray) -> tuple[float, np.ndarray]:
+def gradient(prob: Problem, z: np.ndarray) -> tuple[float, np.ndarray]:
     """(fitness, d fitness / d z) by forward mode at z."""
     f = objective(prob)
     val = jax.jit(f)(jnp.asarray(z, jnp.float32))
@@ -38,7 +38,7 @@ def gradient(prob: es.Problem, z: np.ndarray) -> tuple[float, np.ndarray]:
     return float(val), np.asarray(g)
 
 
-def directional(prob: es.Problem, z: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+def directional(prob: Problem, z: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     """(fitness, derivative along v) with one ``jax.jvp``."""
     f = objective(prob)
     val, dv = jax.jit(lambda a, b: jax.jvp(f, (a,), (b,)))(
@@ -46,7 +46,7 @@ def directional(prob: es.Problem, z: np.ndarray, v: np.ndarray) -> tuple[float, 
     return float(val), float(dv)
 
 
-def refine(prob: es.Problem, z0: np.ndarray, steps: int = 5, lr: float = 0.02) -> dict:
+def refine(prob: Problem, z0: np.ndarray, steps: int = 5, lr: float = 0.02) -> dict:
     """Gradient ascent with optax Adam from ES's best z0; keeps the best point seen.
 
     Returns ``{"z": best z, "history": [fitness per step], "improved": bool}``.

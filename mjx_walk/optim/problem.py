@@ -1,0 +1,152 @@
+"""The ES problem: candidates in a normalised space -> fitness, with one batched MJX call.
+
+Shared by the ES loop (:mod:`mjx_walk.optim.es`) and the gradient refinement
+(:mod:`mjx_walk.optim.grad`), so neither imports the other.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_walk import params as P
+from mjx_walk import policy_io, rollout, scenario
+from mjx_walk.optim import fitness as F
+
+
+def grid_of(cfg: dict) -> scenario.Grid:
+    return scenario.Grid(speeds=tuple(cfg["speeds"]), slopes_deg=tuple(cfg["slopes_deg"]),
+                         seeds=int(cfg["seeds"]), push_force=tuple(cfg["push_force"]),
+                         push_start=float(cfg["push_start"]),
+                         push_duration=float(cfg["push_duration"]),
+                         start=tuple(np.atleast_1d(cfg["start"]).tolist()))
+
+
+def population_sharding(n_devices: int | None = None):
+    """A ``NamedSharding`` that splits the population axis (axis 1 of the (R, P, D) candidates)
+    over a 1-D mesh of devices.
+
+    With several GPUs (or hosts, after ``jax.distributed.initialize()``) the candidates of one
+    generation are spread over ``jax.devices()``; each device simulates its slice of candidates
+    x all cells x seeds. None when there is only one device.
+    """
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devs = jax.devices()[: n_devices or None]
+    if len(devs) < 2:
+        return None
+    mesh = Mesh(np.asarray(devs), ("pop",))
+    return NamedSharding(mesh, PartitionSpec(None, "pop", None))
+
+
+def region_knots(cfg: dict) -> list[int]:
+    """Speed-knot index of each region: ``regions: "speed"`` makes one region per grid speed
+    (each must be a knot of :data:`mjx_walk.params.SPEED_KNOTS`); ``"none"`` one region."""
+    if cfg.get("regions", "none") == "none":
+        return []
+    knots = np.asarray(P.SPEED_KNOTS)
+    out = []
+    for v in cfg["speeds"]:
+        i = int(np.argmin(np.abs(knots - v)))
+        if abs(knots[i] - v) > 1e-6:
+            raise ValueError(f"regions 'speed': speed {v} is not a knot {P.SPEED_KNOTS}")
+        out.append(i)
+    if len(set(out)) != len(out):
+        raise ValueError("regions 'speed': speeds must be distinct")
+    return out
+
+
+class Problem:
+    """Maps normalised vectors z (R, P, D) to fitness (R, P) with one batched MJX call.
+
+    R regions, each with its own ES: region r searches the D parameters ``idx[r]`` (indices into
+    the flat tunable vector) on its own scenarios. ``regions: "none"``: R = 1, every tunable
+    parameter, every cell. ``regions: "speed"``: one region per grid speed, searching the
+    parameters of that speed knot (:func:`mjx_walk.params.region_indices`) on that speed's
+    slopes x seeds; on a grid speed only its knot acts, so the regions' bests combine exactly.
+    The search space is normalised: ``x = clip(x0 + z * scale, low, high)``.
+    """
+
+    def __init__(self, cfg: dict, base: dict | None = None, sim: rollout.Sim | None = None):
+        self.cfg = cfg
+        self.names = tuple(cfg["tune"])
+        self.base = base if base is not None else default_base()
+        self.lo, self.hi = P.flat_bounds(self.names)
+        self.x0 = np.clip(P.flatten(self.base, self.names), self.lo, self.hi)
+        self.scale = P.flat_scale(self.names)
+        knots = region_knots(cfg)
+        if knots:
+            self.idx = np.stack([P.region_indices(k, self.names) for k in knots])
+        else:
+            self.idx = np.arange(self.x0.size)[None, :]
+        self.n_regions, self.dim = self.idx.shape
+        self.sim = sim or rollout.Sim()
+        self.duration = float(cfg["duration"])
+        self.scn = grid_of(cfg).scenarios()
+        n = int(np.asarray(self.scn.speed).shape[0])
+        self.n_env = n
+        per = n // self.n_regions  # scenarios are speed-major: region r is a contiguous block
+        q, v = self.sim.initial_states(self.scn)
+        shape = (self.n_regions, per)
+        self._q = jnp.asarray(q.reshape(shape + (-1,)), jnp.float32)
+        self._v = jnp.asarray(v.reshape(shape + (-1,)), jnp.float32)
+        self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape))
+                                        for x in self.scn])
+        self._rollout = rollout.make_batch_rollout(self.sim, self.duration, regions=True,
+                                                   jit=False)
+        self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
+        self.weights = dict(cfg["weights"])
+        self.steps_per_episode = int(round(self.duration / float(self.sim.m.opt.timestep)))
+
+    def full_vector(self, z) -> np.ndarray:
+        """The flat tunable vector (Dfull,) that combines each region's z (R, D) (numpy)."""
+        z = np.asarray(z, dtype=np.float64).reshape(self.n_regions, self.dim)
+        x = self.x0.copy()
+        for r in range(self.n_regions):
+            i = self.idx[r]
+            x[i] = np.clip(self.x0[i] + z[r] * self.scale[i], self.lo[i], self.hi[i])
+        return x
+
+    def params_from_vector(self, x) -> dict:
+        """A full parameter dict (numpy) from a flat tunable vector."""
+        return P.unflatten(np, np.asarray(x, dtype=np.float64), self.base, self.names)
+
+    def params_of(self, z):
+        """Parameter dict with leading axes (R, P) for normalised vectors z (R, P, D) (jax)."""
+        idx = jnp.asarray(self.idx)
+        x0, sc = jnp.asarray(self.x0, jnp.float32), jnp.asarray(self.scale, jnp.float32)
+        lo, hi = jnp.asarray(self.lo, jnp.float32), jnp.asarray(self.hi, jnp.float32)
+
+        def one_region(zr, ir):  # (P, D), (D,) -> (P, Dfull)
+            vals = jnp.clip(x0[ir] + zr * sc[ir], lo[ir], hi[ir])
+            return jnp.broadcast_to(x0, (zr.shape[0], x0.size)).at[:, ir].set(vals)
+
+        x = jax.vmap(one_region)(z, idx)
+        out = P.unflatten(jnp, x, self._base_j, self.names)
+        lead = z.shape[:-1]
+        return {k: (v if k in self.names else jnp.broadcast_to(v, lead + np.shape(v)))
+                for k, v in out.items()}
+
+    def sharded_evaluate(self, sharding=None):
+        """``jit(evaluate)``, with the population axis of z split over ``sharding``'s devices
+        (P must be a multiple of the device count). Results equal one device's up to float
+        reassociation: candidates are independent, so nothing is reduced across devices."""
+        if sharding is None:
+            return jax.jit(self.evaluate)
+        out = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec(None, "pop"))
+        return jax.jit(self.evaluate, in_shardings=(sharding,), out_shardings=(out, out))
+
+    def evaluate(self, z):
+        """(fitness (R, P), per-term means dict of (R, P)) for z of shape (R, P, D), on device."""
+        summary = self._rollout(self.params_of(z), self._scn, self._q, self._v)
+        t = F.terms(summary, self._scn.speed[:, None, :], self.duration)
+        return F.aggregate(t, self.weights, axis=-1)
+
+
+def default_base() -> dict:
+    """Where a search starts unless told otherwise: the shipped policy (hand-set defaults if it
+    is missing)."""
+    if policy_io.SHIPPED.exists():
+        return policy_io.load_policy(policy_io.SHIPPED)[0]
+    return P.default_params()
