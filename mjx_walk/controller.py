@@ -1,6 +1,7 @@
 """The descriptive controller of Kumar & Ruina (section IV), written ONCE for numpy and jax.numpy.
 
-Four parts, all in :func:`step`:
+Four parts, each a small pure function that :func:`step` composes (:func:`supervise`,
+:func:`balance` + :func:`swing_leg` + :func:`velocity`, :func:`posture`, joint PD in each):
   1. supervisory state machine over foot contacts (stance leg, touchdown, mid-stance); "flight"
      (no foot on the floor) is only a flag here (``Info.flight``, summed as ``flight_time_s``):
      the controller keeps its stance assignment and laws through it, it changes no torque;
@@ -124,57 +125,89 @@ def _pd(kp_kd, err, rate):
     return kp_kd[0] * err - kp_kd[1] * rate
 
 
-def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mass: float):
-    """One control step.
+class Phase(NamedTuple):
+    """The supervisor's view of this control step (one environment)."""
 
-    Args:
-      xp: numpy or jax.numpy.
-      p: parameter dict (:mod:`mjx_walk.params`), unbatched.
-      cs: controller state; obs: descriptors of the current instant.
-      v_des: commanded speed (m/s); slope (rad, uphill +); dt: control period (s);
-      mass: total robot mass (kg).
+    touchdown: Any  # bool: the swing foot landed, the legs switch now
+    stance: Any  # int: stance leg after the switch
+    t_step: Any  # s since the last touchdown
+    foot_x: Any  # m: stance foot (ankle) position along the floor
+    mid_done: Any  # bool: mid-stance of this stance already passed (before this step)
+    flight: Any  # bool: no foot on the floor (a flag)
 
-    Returns:
-      ``(ctrl, cs_next, info)`` with ctrl the 6 joint torques (N m) in actuator order
-      ``[hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]``, clipped to the limits.
-    """
-    p = at_command(xp, p, v_des, slope)  # the policies' values at this command
-    # ---- 1. supervisory: touchdown of the swing foot switches the stance leg ------------------
-    st0 = cs.stance
-    sw0 = 1 - st0
+
+class Legs(NamedTuple):
+    """Joint angles and rates of the stance and swing legs, each ``(hip, knee, ankle)``."""
+
+    st: Any
+    sw: Any
+    st_rate: Any
+    sw_rate: Any
+
+
+class Balance(NamedTuple):
+    """The IP projection of this step and the foot-placement decision in force."""
+
+    theta: Any  # rad, stance-leg IP angle
+    theta_dot: Any  # rad/s
+    leg: Any  # m, IP leg length
+    omega_k: Any  # rad/s at the last mid-stance
+    theta_sw: Any  # rad, step angle decision
+    push: Any  # N s, push-off decision
+    mid_done: Any  # bool, mid-stance passed (after this step)
+
+
+def supervise(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> Phase:
+    """1. Supervisory state machine: a touchdown of the swing foot (after ``min_swing`` and ahead
+    of the stance foot: a trailing toe scuff is no step) switches the stance leg."""
+    sw0 = 1 - cs.stance
     sw_contact = xp.where(sw0 == 0, obs.contact[0], obs.contact[1])
     ax_sw0 = xp.where(sw0 == 0, obs.ankle[0, 0], obs.ankle[1, 0])
-    # A touchdown needs the swing foot ahead of the stance foot: a trailing toe scuff is no step.
     touchdown = sw_contact & (cs.t_step > p["min_swing"]) & (ax_sw0 > cs.foot_x + MIN_STEP)
-    st = xp.where(touchdown, sw0, st0)
-    t_step = xp.where(touchdown, 0.0, cs.t_step + dt)
-    foot_x = xp.where(touchdown, ax_sw0, cs.foot_x)
-    mid_done = cs.mid_done & ~touchdown
-    flight = ~(obs.contact[0] | obs.contact[1])
+    return Phase(
+        touchdown=touchdown,
+        stance=xp.where(touchdown, sw0, cs.stance),
+        t_step=xp.where(touchdown, 0.0, cs.t_step + dt),
+        foot_x=xp.where(touchdown, ax_sw0, cs.foot_x),
+        mid_done=cs.mid_done & ~touchdown,
+        flight=~(obs.contact[0] | obs.contact[1]),
+    )
 
-    def leg(a):  # (2, ...) -> (stance, swing) values
-        return xp.where(st == 0, a[0], a[1]), xp.where(st == 0, a[1], a[0])
 
-    (h_st, k_st, a_st), (h_sw, k_sw, a_sw) = leg(obs.q)
-    (hd_st, kd_st, ad_st), (hd_sw, kd_sw, ad_sw) = leg(obs.qd)
+def split_legs(xp, obs: desc.Obs, stance) -> Legs:
+    """Joint states of the stance and swing legs for stance leg ``stance`` (0 left, 1 right)."""
+    def leg(a):
+        return xp.where(stance == 0, a[0], a[1]), xp.where(stance == 0, a[1], a[0])
 
-    # ---- 2a. balance: IP projection, mid-stance decision (foot placement policy) -------------
-    theta, theta_dot, l_ip = desc.ip_state(xp, obs, foot_x, slope)
-    crossing = (~mid_done) & (theta >= 0.0)
-    omega_k = xp.where(crossing, theta_dot, cs.omega_k)
+    st, sw = leg(obs.q)
+    st_rate, sw_rate = leg(obs.qd)
+    return Legs(st, sw, st_rate, sw_rate)
+
+
+def balance(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, slope,
+            mass: float) -> Balance:
+    """2a. The IP projection; at mid-stance (theta crosses 0) the foot-placement policy picks
+    the next step angle and push-off from omega_k (:func:`ip_decision`)."""
+    theta, theta_dot, l_ip = desc.ip_state(xp, obs, ph.foot_x, slope)
+    crossing = (~ph.mid_done) & (theta >= 0.0)
     theta_sw, push = cond(
         xp, crossing, lambda: ip_decision(xp, p, theta_dot, v_des, slope, l_ip, mass),
         lambda: (cs.theta_sw, cs.push))
-    mid_done = mid_done | crossing
+    return Balance(theta=theta, theta_dot=theta_dot, leg=l_ip,
+                   omega_k=xp.where(crossing, theta_dot, cs.omega_k), theta_sw=theta_sw,
+                   push=push, mid_done=ph.mid_done | crossing)
 
-    # ---- 3. posture policies -----------------------------------------------------------------
-    torso_target = slope + p["torso"]  # inertial: relative to minus gravity
-    st_knee_target = p["st_knee"]
+
+def swing_leg(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, t_step, v_des, slope):
+    """2b. Foot placement by the swing leg: the swing hip drives the thigh to the landing pose
+    where the IP touches down at theta_sw (with CoM-speed feedback ``fp_kv``); the swing knee is
+    flexed for clearance, then extended to the touchdown policy's angle; the swing foot is held
+    parallel to the floor. Returns ``(tau_hip, tau_knee, tau_ankle)`` of the swing leg (N m)."""
+    h_sw, k_sw, a_sw = legs.sw
+    hd_sw, kd_sw, ad_sw = legs.sw_rate
     sw_knee_td = p["sw_knee"]
-
-    # ---- 2b. swing hip places the foot where the IP touches down at theta_sw ------------------
     v_fw = desc.forward_speed(xp, obs, slope)
-    th_eff = theta_sw + p["fp_kv"] * (v_fw - v_des)
+    th_eff = bal.theta_sw + p["fp_kv"] * (v_fw - v_des)
     x_target = obs.com[0] + obs.com[1] * xp.tan(th_eff - slope)
     # Hip-to-ankle vector of the landing pose; the thigh leads it by the knee's half-angle.
     dz = xp.maximum(obs.hip[1] - 0.06, 0.3)
@@ -188,51 +221,81 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     short = (thigh_sw < thigh_target - EXTEND_ANGLE) & (t_step < MAX_SWING)
     flexed = (t_step < p["flex_time"]) | short
     sw_knee_target = xp.where(flexed, p["sw_flex"], sw_knee_td)
-    thigh_sw_rate = hd_sw - obs.pitch_vel
-    tau_sw_hip = _pd(p["swing_hip_pd"], thigh_target - thigh_sw, thigh_sw_rate)
+    tau_hip = _pd(p["swing_hip_pd"], thigh_target - thigh_sw, hd_sw - obs.pitch_vel)
+    tau_knee = _pd(p["swing_knee_pd"], sw_knee_target - k_sw, kd_sw)
+    a_sw_target = obs.pitch - h_sw + k_sw + SWING_TOE_UP  # swing foot parallel to the floor
+    tau_ankle = _pd(p["ankle_pd"], a_sw_target - a_sw, ad_sw)
+    return tau_hip, tau_knee, tau_ankle
 
-    # Torso: the stance hip supplies the torso torque minus what the swing hip already applies.
-    tau_torso = _pd(p["torso_pd"], torso_target - obs.pitch, obs.pitch_vel)
-    tau_st_hip = tau_torso - tau_sw_hip
 
-    # ---- 2c. velocity control: linear policy on the orbital-state error -> stance ankle --------
-    _, omega_star, _ = nominal(xp, p, v_des, slope, l_ip, mass)
-    e_now, l_now = desc.orbital(xp, theta, theta_dot, l_ip)
-    e_star, l_star = desc.orbital(xp, 0.0 * theta, omega_star, l_ip)
+def posture(xp, p: dict, obs: desc.Obs, legs: Legs, slope, tau_sw_hip):
+    """3. Posture: the torso pitch policy (inertial, relative to minus gravity) is held by the
+    stance hip, which supplies the torso torque minus what the swing hip already applies; the
+    stance knee tracks its policy. Returns ``(tau_st_hip, tau_st_knee)`` (N m)."""
+    tau_torso = _pd(p["torso_pd"], slope + p["torso"] - obs.pitch, obs.pitch_vel)
+    tau_st_knee = _pd(p["knee_pd"], p["st_knee"] - legs.st[1], legs.st_rate[1])
+    return tau_torso - tau_sw_hip, tau_st_knee
+
+
+def velocity(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, v_des, slope, mass: float):
+    """2c. Velocity control: a linear policy on the orbital-state error (energy, angular momentum
+    about the stance foot, against the target gait's orbit) gives the stance-ankle torque, plus
+    the push-off late in stance; clipped to what the foot's heel/toe levers hold. N m."""
+    h_st, k_st, a_st = legs.st
+    _, omega_star, _ = nominal(xp, p, v_des, slope, bal.leg, mass)
+    e_now, l_now = desc.orbital(xp, bal.theta, bal.theta_dot, bal.leg)
+    e_star, l_star = desc.orbital(xp, 0.0 * bal.theta, omega_star, bal.leg)
     tau_vel = p["vel_gain"][0] * (e_star - e_now) + p["vel_gain"][1] * (l_star - l_now)
-    push_on = theta > p["po_phase"] * theta_sw
-    tau_po = xp.where(push_on, -p["po_gain"] * push, 0.0)
+    push_on = bal.theta > p["po_phase"] * bal.theta_sw
+    tau_po = xp.where(push_on, -p["po_gain"] * bal.push, 0.0)
     # The ankle can only move the centre of pressure within the foot: clip the velocity-control
     # torque to what the heel/toe levers hold (else the foot rolls and the ankle loses authority),
     # and press a foot that rolled onto its heel back down (toes-up rotation is negative).
     tau_bal = xp.clip(tau_vel + p["vel_bias"], -COP_TOE * mass * G, COP_HEEL * mass * G)
     foot_rot = obs.pitch - h_st + k_st - a_st
     tau_flat = p["foot_flat_kp"] * xp.minimum(foot_rot, 0.0)
-    tau_st_ankle = tau_bal + tau_po + tau_flat - p["st_ankle_damp"] * ad_st
+    return tau_bal + tau_po + tau_flat - p["st_ankle_damp"] * legs.st_rate[2]
 
-    # ---- 4. joint PD ------------------------------------------------------------------------
-    tau_st_knee = _pd(p["knee_pd"], st_knee_target - k_st, kd_st)
-    tau_sw_knee = _pd(p["swing_knee_pd"], sw_knee_target - k_sw, kd_sw)
-    a_sw_target = obs.pitch - h_sw + k_sw + SWING_TOE_UP  # swing foot parallel to the floor
-    tau_sw_ankle = _pd(p["ankle_pd"], a_sw_target - a_sw, ad_sw)
+
+def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mass: float):
+    """One control step: supervisor, balance (foot placement, velocity), posture, joint PD.
+
+    Args:
+      xp: numpy or jax.numpy.
+      p: parameter dict (:mod:`mjx_walk.params`), unbatched.
+      cs: controller state; obs: descriptors of the current instant.
+      v_des: commanded speed (m/s); slope (rad, uphill +); dt: control period (s);
+      mass: total robot mass (kg).
+
+    Returns:
+      ``(ctrl, cs_next, info)`` with ctrl the 6 joint torques (N m) in actuator order
+      ``[hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]``, clipped to the limits.
+    """
+    p = at_command(xp, p, v_des, slope)  # the policies' values at this command
+    ph = supervise(xp, p, cs, obs, dt)
+    legs = split_legs(xp, obs, ph.stance)
+    bal = balance(xp, p, cs, obs, ph, v_des, slope, mass)
+    tau_sw = swing_leg(xp, p, obs, legs, bal, ph.t_step, v_des, slope)
+    tau_st_hip, tau_st_knee = posture(xp, p, obs, legs, slope, tau_sw[0])
+    tau_st_ankle = velocity(xp, p, obs, legs, bal, v_des, slope, mass)
 
     st_t = xp.stack([tau_st_hip, tau_st_knee, tau_st_ankle])
-    sw_t = xp.stack([tau_sw_hip, tau_sw_knee, tau_sw_ankle])
-    left = xp.where(st == 0, st_t, sw_t)
-    right = xp.where(st == 0, sw_t, st_t)
+    sw_t = xp.stack(list(tau_sw))
+    left = xp.where(ph.stance == 0, st_t, sw_t)
+    right = xp.where(ph.stance == 0, sw_t, st_t)
     lim = xp.asarray(TORQUE_LIMIT)
     ctrl = xp.clip(xp.concatenate([left, right]), -lim, lim)
 
     cs_next = CtrlState(
-        stance=st,
-        t_step=t_step,
-        steps=cs.steps + touchdown.astype(cs.steps.dtype),
-        mid_done=mid_done,
-        omega_k=omega_k,
-        theta_sw=theta_sw,
-        push=push,
-        foot_x=foot_x,
+        stance=ph.stance,
+        t_step=ph.t_step,
+        steps=cs.steps + ph.touchdown.astype(cs.steps.dtype),
+        mid_done=bal.mid_done,
+        omega_k=bal.omega_k,
+        theta_sw=bal.theta_sw,
+        push=bal.push,
+        foot_x=ph.foot_x,
     )
-    info = Info(touchdown=touchdown, foothold=foot_x, theta=theta, flight=flight,
-                stance_knee=k_st)
+    info = Info(touchdown=ph.touchdown, foothold=ph.foot_x, theta=bal.theta, flight=ph.flight,
+                stance_knee=legs.st[1])
     return ctrl, cs_next, info

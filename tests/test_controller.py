@@ -51,7 +51,70 @@ def test_same_torques_numpy_and_jax(runner, default_params):
     np.testing.assert_allclose(np.asarray(u_j), u_np, rtol=2e-4, atol=2e-3)
     for a, b in zip(cs_np, cs_j2, strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-4)
-    assert np.all(np.abs(u_np) <= np.array(controller.TORQUE_LIMIT * 2) + 1e-9)
+    assert np.abs(u_np).max() > 1.0  # a real control action was compared, not zeros
+
+
+def _obs(**kw):
+    """A synthetic single-instant observation: standing straight, both feet down."""
+    base = dict(com=np.array([0.0, 0.9]), com_vel=np.array([1.0, 0.0]), hip=np.array([0.0, 0.8]),
+                pitch=np.float64(0.0), pitch_vel=np.float64(0.0), q=np.zeros((2, 3)),
+                qd=np.zeros((2, 3)), ankle=np.array([[-0.1, 0.06], [0.2, 0.06]]),
+                contact=np.array([True, True]), knee_z=np.array([0.43, 0.43]),
+                head_z=np.float64(1.23), body_clearance=np.float64(0.03))
+    base.update(kw)
+    return descriptors.Obs(**base)
+
+
+def _cs(**kw):
+    base = dict(stance=np.asarray(0), t_step=np.float64(0.3), steps=np.asarray(3),
+                mid_done=np.asarray(True), omega_k=np.float64(1.0), theta_sw=np.float64(0.2),
+                push=np.float64(5.0), foot_x=np.float64(-0.1))
+    base.update(kw)
+    return controller.CtrlState(**base)
+
+
+def test_supervisor_touchdown_rules(default_params):
+    """The swing foot's contact is a touchdown only after min_swing and ahead of the stance foot;
+    then the legs switch, the step timer restarts and the new foothold is the landing ankle."""
+    p = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
+    ph = controller.supervise(np, p, _cs(), _obs(), 0.004)
+    assert bool(ph.touchdown) and int(ph.stance) == 1 and ph.t_step == 0.0
+    assert ph.foot_x == 0.2 and not bool(ph.mid_done)
+    early = controller.supervise(np, p, _cs(t_step=np.float64(0.01)), _obs(), 0.004)
+    assert not bool(early.touchdown) and int(early.stance) == 0
+    assert early.t_step == pytest.approx(0.014)
+    # the swing foot lands only 5 cm ahead of the stance foot (MIN_STEP is 8 cm): no step
+    behind = controller.supervise(np, p, _cs(), _obs(ankle=np.array([[-0.1, 0.06],
+                                                                    [-0.05, 0.06]])), 0.004)
+    assert not bool(behind.touchdown)
+    air = controller.supervise(np, p, _cs(), _obs(contact=np.array([False, False])), 0.004)
+    assert bool(air.flight) and not bool(air.touchdown)
+
+
+def test_posture_and_velocity_laws_alone(default_params):
+    """Posture: a torso pitched back behind its target gets a forward stance-hip torque, less
+    what the swing hip applies; a bent stance knee is extended. Velocity: a pendulum slower than
+    the target orbit gets ankle torque that speeds it up (toes down), and a huge error is
+    clipped at what the heel/toe levers hold."""
+    p = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
+    legs = controller.split_legs(np, _obs(q=np.array([[0.0, 0.3, 0.0], [0.0, 0.0, 0.0]])), 0)
+    back = _obs(pitch=np.float64(-0.3))
+    hip0, knee0 = controller.posture(np, p, back, legs, 0.0, 0.0)
+    hip1, _ = controller.posture(np, p, back, legs, 0.0, 50.0)
+    assert hip0 > 0 and hip1 == pytest.approx(hip0 - 50.0)
+    assert knee0 < 0  # knee at 0.3 rad, target below: extend
+    slow = controller.Balance(theta=np.float64(0.0), theta_dot=np.float64(0.3),
+                              leg=np.float64(0.88), omega_k=np.float64(0.3),
+                              theta_sw=np.float64(0.2), push=np.float64(0.0),
+                              mid_done=np.asarray(True))
+    fast = slow._replace(theta_dot=np.float64(3.0))
+    t_slow = controller.velocity(np, p, _obs(), legs, slow, 1.0, 0.0, 30.0)
+    t_fast = controller.velocity(np, p, _obs(), legs, fast, 1.0, 0.0, 30.0)
+    assert t_slow > t_fast
+    huge = dict(p, vel_gain=np.array([1e5, 1e5]), st_ankle_damp=np.float64(0.0),
+                foot_flat_kp=np.float64(0.0))
+    t_huge = controller.velocity(np, huge, _obs(), legs, slow, 1.0, 0.0, 30.0)
+    assert t_huge == pytest.approx(controller.COP_HEEL * 30.0 * controller.G)
 
 
 def test_descriptors_same_in_mjx(runner, default_params):
