@@ -39,6 +39,19 @@ def test_es_improves_fitness(es_run):
     assert len(rows) == CFG["generations"]
 
 
+def test_es_beats_random_search_at_equal_evaluations(es_run, default_params):
+    """The best of as many random candidates (same distribution as ES's first generation) as ES
+    evaluated in all its generations scores below ES's best."""
+    _, r = es_run
+    prob = es.Problem(copy.deepcopy(CFG), _detuned(default_params))
+    n = CFG["popsize"] * CFG["generations"]
+    rng = np.random.default_rng(123)
+    z = (CFG["sigma"] * rng.standard_normal((1, n, prob.dim))).astype(np.float32)
+    f, _ = prob.sharded_evaluate(None)(z)
+    assert float(r["fitness_best"]) > float(np.max(np.asarray(f))), (
+        r["fitness_best"], float(np.max(np.asarray(f))))
+
+
 def test_kill_and_resume_is_identical(es_run, default_params, tmp_path):
     """SIGKILL a train-es process mid-run, resume it: the result equals the uninterrupted run."""
     import json

@@ -20,3 +20,18 @@ def test_shipped_policy_walks_the_corners_from_rest(runner, shipped, speed, slop
                            policy="shipped")
     assert metrics.acceptance(r), {k: r[k] for k in (
         "fell", "fall_time_s", "mean_speed", "mean_stance_knee_deg", "cadence_steps_per_s")}
+
+
+def test_shipped_policy_60s_same_in_mjx_and_plain_mujoco(runner, shipped):
+    """60 s at 0.65 m/s from rest with the shipped policy: plain MuJoCo (float64, numpy
+    controller) and MJX (float32, jax controller) both walk the whole minute at the same speed
+    (1 %) with the same number of steps (+-2)."""
+    from mjx_walk import rollout
+
+    scn = scenario.make(0.65, 0.0, None, "rest", 0)
+    c, _, _ = runner.run(shipped, scn, 60.0)
+    m, _, _ = rollout.replay(shipped, scn, 60.0)
+    assert not bool(c["fell"]) and not bool(m["fell"])
+    assert abs(float(m["mean_speed"]) - float(c["mean_speed"])) <= 0.01 * float(c["mean_speed"])
+    assert abs(int(m["steps"]) - int(c["steps"])) <= 2
+    assert int(c["steps"]) >= 60  # it really walked the minute
