@@ -81,19 +81,50 @@ def _out_path(p: str | None) -> Path | None:
 
 
 # ---- replay --------------------------------------------------------------------------------------
-def _replay(a) -> dict:
-    from mjx_walk import metrics
+_MUJOCO_GL_VALUES = ("", "egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true", "1",
+                     "disable", "disabled", "off", "false", "0")
 
-    scn = _scenario_args(a)
-    params, meta, kind = _load(a.policy)
-    outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot", "snapshots", "video")}
-    if a.backend == "mjx" and (outs["snapshots"] or outs["video"]):
-        raise UsageError("--snapshots and --video need --backend cpu")
+
+def _choose_gl(fallback_gif: Path | None) -> bool:
+    """Before MuJoCo is imported: pick a GL backend for --video (EGL, then OSMesa, on a headless
+    machine). True if one works; False (with a fallback GIF) or UsageError (without) if none."""
+    from mjx_walk import video
+
+    current = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if current not in _MUJOCO_GL_VALUES:
+        raise UsageError(f"MUJOCO_GL={current!r} is not a MuJoCo GL backend "
+                         f"(egl, osmesa, glfw; unset it to choose automatically)")
+    if video.ensure_gl_backend() is not None:
+        return True
+    if fallback_gif is None:
+        raise UsageError(video.no_gl_message())
+    return False
+
+
+def _replay(a) -> dict:
+    """Run one scenario as ``a`` (replay's flags) says; write its outputs; return the JSON."""
+    outs = {k: _out_path(getattr(a, k, None)) for k in ("json", "plot", "snapshots", "video",
+                                                        "gif")}
+    fallback_gif = _out_path(getattr(a, "video_fallback_gif", None))
+    for k, suffix in (("video", ".mp4"), ("gif", ".gif")):
+        if outs[k] and outs[k].suffix.lower() != suffix:
+            raise UsageError(f"--{k} writes {suffix[1:].upper()}: the file name must end in "
+                             f"{suffix}, got {outs[k].name!r}")
+    if a.backend == "mjx" and (outs["snapshots"] or outs["video"] or outs["gif"]):
+        raise UsageError("--snapshots, --video and --gif need --backend cpu")
     if a.controller == "lipm" and a.backend == "mjx":
         raise UsageError("--controller lipm runs on --backend cpu only (its QP is CPU code)")
+    scn = _scenario_args(a)
+    params, meta, kind = _load(a.policy)  # neither imports MuJoCo
+    # MuJoCo reads MUJOCO_GL once, when first imported: choose before anything imports it.
+    if outs["video"] and not _choose_gl(fallback_gif):
+        outs["video"], outs["gif"] = None, fallback_gif
+    from mjx_walk import metrics
+
     trace = None
+    media = {}
     if a.backend == "cpu":
-        from mjx_walk import cpu
+        from mjx_walk import cpu, video
 
         runner = cpu.Runner()
         if a.controller == "lipm":
@@ -102,13 +133,32 @@ def _replay(a) -> dict:
             agent = LipmAgent(runner.m)
         else:
             agent = cpu.Descriptive(params)
-        render = _video_renderer(runner, outs["video"]) if outs["video"] else None
-        result, trace = cpu.replay_json(
-            runner, agent, scn, a.duration, policy=str(a.policy), controller=a.controller,
-            trace=bool(outs["plot"] or outs["snapshots"] or outs["video"]),
-            render_fn=render.frame if render else None)
+        render = None
+        if outs["video"]:
+            try:
+                render = video.Mp4Renderer(runner, scn, outs["video"],
+                                           label=f"{a.controller} controller, "
+                                                 f"policy {Path(a.policy).name}")
+            except video.GLUnavailable as e:
+                if fallback_gif is None:
+                    raise UsageError(str(e)) from None
+                outs["video"], outs["gif"] = None, fallback_gif
+        try:
+            result, trace = cpu.replay_json(
+                runner, agent, scn, a.duration, policy=str(a.policy), controller=a.controller,
+                trace=bool(outs["plot"] or outs["snapshots"] or outs["video"] or outs["gif"]),
+                render_fn=render.frame if render else None)
+        except BaseException:
+            if render:
+                render.abort()
+            raise
         if render:
-            render.close()
+            try:
+                n = render.close()
+            except video.GLUnavailable as e:
+                raise UsageError(str(e)) from None
+            media["video"] = {"path": str(outs["video"]), "frames": n, "fps": render.fps,
+                              "size": list(render.size), "render_s": round(render.render_s, 2)}
     else:
         from mjx_walk import rollout
 
@@ -118,6 +168,18 @@ def _replay(a) -> dict:
                                  controller=a.controller, policy=str(a.policy),
                                  wall_s=time.perf_counter() - t0)
         trace = logs
+    ids = None
+    if outs["snapshots"] or outs["gif"]:
+        import mujoco
+
+        ids = {n: mujoco.mj_name2id(runner.m, mujoco.mjtObj.mjOBJ_BODY, n)
+               for n in ("torso", "shank_l", "shank_r", "foot_l", "foot_r")}
+    if outs["gif"]:
+        from mjx_walk import video
+
+        n = video.stick_figure_gif(trace, ids, result, outs["gif"])
+        media["gif"] = {"path": str(outs["gif"]), "frames": n, "fps": video.GIF_FPS}
+    result.update(media)
     from mjx_walk.policy_io import atomic_write_text
 
     if outs["json"]:
@@ -127,53 +189,22 @@ def _replay(a) -> dict:
 
         plots.speed_and_footholds(trace, result, outs["plot"])
     if outs["snapshots"]:
-        import mujoco
-
         from mjx_walk import plots
 
-        ids = {n: mujoco.mj_name2id(runner.m, mujoco.mjtObj.mjOBJ_BODY, n)
-               for n in ("torso", "shank_l", "shank_r", "foot_l", "foot_r")}
         plots.snapshots(trace, ids, outs["snapshots"], slope_deg=a.slope)
     return result
 
 
-class _video_renderer:
-    """MuJoCo offscreen rendering to MP4 (needs a GL backend and imageio/ffmpeg)."""
-
-    def __init__(self, runner, path: Path, fps: int = 50):
-        import warnings
-
-        import mujoco
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                self.r = mujoco.Renderer(runner.m, 360, 640)
-        except Exception as e:  # no GL context on this machine
-            raise UsageError(f"--video needs an OpenGL backend (set MUJOCO_GL=egl or osmesa): "
-                             f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
-        from mjx_walk.episode import CTRL_SUBSTEPS
-
-        ctrl_dt = float(runner.m.opt.timestep) * CTRL_SUBSTEPS  # frames are taken per control step
-        self.path, self.frames, self.every = path, [], max(1, int(round(1 / fps / ctrl_dt)))
-        self.cam = mujoco.MjvCamera()
-        self.cam.distance, self.cam.azimuth, self.cam.elevation = 3.0, 90.0, -10.0
-
-    def frame(self, m, d, i):
-        if i % self.every == 0:
-            self.cam.lookat[:] = [d.qpos[0], 0.0, 0.8]
-            self.r.update_scene(d, self.cam)
-            self.frames.append(self.r.render().copy())
-
-    def close(self):
-        try:
-            import imageio.v3 as iio
-        except ImportError:
-            np.save(self.path.with_suffix(".frames.npy"), np.stack(self.frames))
-            print(f"imageio not installed: frames saved to {self.path.with_suffix('.frames.npy')}",
-                  file=sys.stderr)
-            return
-        iio.imwrite(self.path, np.stack(self.frames), fps=50)
+def _media_lines(r: dict) -> list[str]:
+    out = []
+    if "video" in r:
+        v = r["video"]
+        out.append(f"wrote {v['path']}: {v['frames']} frames at {v['fps']} fps "
+                   f"({v['size'][0]} x {v['size'][1]}, H.264)")
+    if "gif" in r:
+        g = r["gif"]
+        out.append(f"wrote {g['path']}: stick figure, {g['frames']} frames at {g['fps']} fps")
+    return out
 
 
 def cmd_replay(a) -> int:
@@ -181,6 +212,8 @@ def cmd_replay(a) -> int:
     if not a.json:
         print(json.dumps({k: v for k, v in r.items()
                           if k not in ("touchdown_times_s", "footholds_x", "step_speeds")}))
+    for line in _media_lines(r):  # stdout stays one JSON object
+        print(line, file=sys.stderr)
     return 0
 
 
@@ -193,7 +226,8 @@ def cmd_demo(a) -> int:
         policy=a.policy, controller="descriptive", backend="cpu", speed=0.65, slope=0.0,
         duration=a.duration, start="rest", push="100,0.2,5", seed=0,
         json=str(out / "replay.json"), plot=str(out / "speed_footholds.png"),
-        snapshots=str(out / "snapshots.png"), video=None)
+        snapshots=str(out / "snapshots.png"), video=None if a.no_video else str(out / "walk.mp4"),
+        gif=None, video_fallback_gif=str(out / "walk.gif"))
     r = _replay(ns)
     push = r["push"] or {}
     print(f"mjx-walk demo: {r['controller']} policy {Path(a.policy).name}, 0.65 m/s from rest, "
@@ -204,8 +238,16 @@ def cmd_demo(a) -> int:
           f"{push.get('peak_speed', float('nan')):.2f} m/s   recovery steps: "
           f"{push.get('recovery_steps')}")
     print(f"  stance knee {r['mean_stance_knee_deg']:.1f} deg, cost of transport "
-          f"{r['cost_of_transport']:.2f}, {r['sim_s']:.1f} s simulated in {r['wall_s']:.1f} s")
+          f"{r['cost_of_transport']:.2f}, {r['sim_s']:.1f} s simulated in {r['wall_s']:.1f} s"
+          + (f" ({r['video']['render_s']:.1f} s of it rendering the video)" if "video" in r
+             else ""))
     print(f"  wrote {out}/replay.json, speed_footholds.png, snapshots.png")
+    if "video" in r:
+        v = r["video"]
+        print(f"  video: {v['path']} ({v['frames']} frames, {v['fps']} fps, real time)")
+    elif "gif" in r:
+        print(f"  no OpenGL backend works here, so no MP4: a stick-figure GIF instead, "
+              f"{r['gif']['path']} ({r['gif']['frames']} frames)")
     return 0
 
 
@@ -426,14 +468,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=("descriptive", "lipm"), default="descriptive")
     p.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
     _scenario_flags(p)
-    for k in ("json", "plot", "snapshots", "video"):
-        p.add_argument(f"--{k}", default=None)
+    p.add_argument("--json", default=None, help="write the result object here")
+    p.add_argument("--plot", default=None, help="speed and footholds figure (.png)")
+    p.add_argument("--snapshots", default=None, help="stick-figure strip of one gait cycle (.png)")
+    p.add_argument("--video", default=None,
+                   help="H.264 MP4 at real time, 30 fps (needs OpenGL: EGL or OSMesa headless)")
+    p.add_argument("--gif", default=None,
+                   help="animated stick figure at real time, 20 fps (matplotlib only, no GL)")
     p.set_defaults(fn=cmd_replay)
 
     p = sub.add_parser("demo", help="replay the shipped policy with the paper's push")
     p.add_argument("--policy", default=str(DEFAULT_POLICY))
     p.add_argument("--out", default="demo_out")
     p.add_argument("--duration", type=float, default=15.0)
+    p.add_argument("--no-video", action="store_true",
+                   help="skip walk.mp4 (or walk.gif where no GL works)")
     p.set_defaults(fn=cmd_demo)
 
     p = sub.add_parser("grid", help="evaluate a policy on a speed x slope grid")

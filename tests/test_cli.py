@@ -79,11 +79,17 @@ def test_grid_2x2_cpu(tmp_path, capsys):
 
 
 def test_video_without_gl_is_a_clear_message(tmp_path):
+    """With GL turned off, --video is bad input: exit 2, one line that points to --gif, no
+    traceback, nothing written (tests/test_video.py covers the case where it works)."""
+    import os
+
     out = tmp_path / "v.mp4"
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "disable"
     p = subprocess.run([sys.executable, "-m", "mjx_walk.cli", "replay", "--duration", "0.2",
-                        "--video", str(out)], capture_output=True, text=True, timeout=300)
-    if p.returncode == 0:  # a GL backend exists here: a video (or its frames) was written
-        assert out.exists() or out.with_suffix(".frames.npy").exists()
-    else:
-        lines = [ln for ln in p.stderr.strip().splitlines() if "warp" not in ln]
-        assert p.returncode == 2 and len(lines) == 1 and "OpenGL" in lines[0], p.stderr
+                        "--video", str(out)], capture_output=True, text=True, timeout=300,
+                       env=env)
+    lines = [ln for ln in p.stderr.strip().splitlines() if "warp" not in ln]
+    assert p.returncode == 2 and len(lines) == 1, p.stderr
+    assert "--video needs OpenGL" in lines[0] and "--gif" in lines[0], lines[0]
+    assert "Traceback" not in p.stderr and not out.exists()
