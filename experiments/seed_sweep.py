@@ -1,0 +1,142 @@
+"""A coarse search, knot by knot, that seeds the regional ES with human-like gaits (issue 10).
+
+ES from the previous shipped policy stayed in a bent-knee basin at high speed: it lands with the
+swing knee flexed 50 deg and the stance knee, torque-limited under load, never straightens. For
+every speed knot x slope knot of the posture tables (the knots are grid cells, so each choice is
+independent of the others) this tries step angle x swing-knee touchdown angle with a straight
+stance-knee target, from a walking and a rest start, in plain MuJoCo (one process per core), and
+keeps the combination with the best ES fitness (``mjx_walk.optim.fitness``, default weights).
+
+    python experiments/seed_sweep.py --base POLICY.npz --out experiments/results/seed_sweep
+        [--stage 1|2] [--only-failing PREVIOUS/sweep.json] [--duration 8] [--workers 2]
+
+Writes ``OUT/sweep.json`` (every run) and ``OUT/policy.npz`` (the base with the chosen values).
+"""
+
+import argparse
+import itertools
+import json
+import os
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from mjx_walk import params as P
+from mjx_walk import policy_io, scenario
+from mjx_walk.metrics import acceptance
+from mjx_walk.optim import fitness as F
+
+# Each stage: table entry -> ("set", values) or ("add", offsets to the base value).
+STAGES = {
+    # 1: gait shape: step angle x swing-knee touchdown angle, straight stance knee
+    1: {"step_angle": ("set", (0.1, 0.15, 0.2, 0.25, 0.3, 0.35)),
+        "sw_knee": ("set", (0.15, 0.35, 0.55)), "st_knee": ("set", (0.05,))},
+    # 2: where stage 1 left knots unaccepted: torso lean x ankle bias x step angle nudges
+    2: {"torso": ("add", (-0.1, 0.0, 0.1, 0.2)), "vel_bias": ("add", (-10.0, 0.0, 10.0)),
+        "step_angle": ("add", (-0.05, 0.0, 0.05))},
+}
+STARTS = (("walking", 0), ("rest", 1))
+
+
+def _job(args):
+    from mjx_walk import cpu
+
+    base, i, j, combo, start, seed, duration = args
+    p = _apply(base, i, j, combo)
+    v, s = P.SPEED_KNOTS[i], P.SLOPE_KNOTS_DEG[j]
+    r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed), duration,
+                           policy="sweep")
+    keep = ("fell", "fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
+            "cadence_steps_per_s", "mean_step_length_m", "torque_use", "speed_cmd", "slope_deg")
+    return dict({k: r[k] for k in keep}, i=i, j=j, combo=combo, start=start, seed=seed,
+                accepted=acceptance(r))
+
+
+def _apply(base: dict, i: int, j: int, combo: tuple) -> dict:
+    """``base`` with knot (i, j) of each swept table entry set or offset (``combo``: one
+    (name, mode, value) per entry)."""
+    p = {k: v.copy() for k, v in base.items()}
+    for name, mode, val in combo:
+        p[name][i, j] = val if mode == "set" else p[name][i, j] + val
+        lo, hi = P.SPEC[name].arrays()[1:]
+        p[name][i, j] = np.clip(p[name][i, j], lo[i, j], hi[i, j])
+    return p
+
+
+def combos(stage: int) -> list[tuple]:
+    spec = STAGES[stage]
+    return [tuple((n, spec[n][0], v) for n, v in zip(spec, vals, strict=True))
+            for vals in itertools.product(*[spec[n][1] for n in spec])]
+
+
+def _init():
+    from mjx_walk import cpu
+
+    _job.runner = cpu.Runner()
+
+
+def score(runs: list[dict], duration: float) -> float:
+    s = {k: np.array([r[k] if r[k] is not None else -1.0 for r in runs], dtype=float)
+         for k in ("fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
+                   "cadence_steps_per_s", "torque_use")}
+    s["fell"] = np.array([r["fell"] for r in runs])
+    t = F.terms(s, np.array([r["speed_cmd"] for r in runs]), duration)
+    total, _ = F.aggregate(t, F.DEFAULT_WEIGHTS)
+    return float(total)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--base", required=True)
+    ap.add_argument("--out", default="experiments/results/seed_sweep")
+    ap.add_argument("--duration", type=float, default=8.0)
+    ap.add_argument("--workers", type=int, default=os.cpu_count())
+    ap.add_argument("--stage", type=int, default=1, choices=sorted(STAGES))
+    ap.add_argument("--only-failing", default=None,
+                    help="sweep.json of an earlier stage: sweep only its unaccepted knots")
+    a = ap.parse_args()
+    base, meta, _ = policy_io.load_policy(a.base)
+    knots = [(i, j) for i in range(P.NV) for j in range(P.NS)]
+    if a.only_failing:
+        prev = json.loads(Path(a.only_failing).read_text())["picks"]
+        knots = [(P.SPEED_KNOTS.index(pk["speed"]), P.SLOPE_KNOTS_DEG.index(pk["slope_deg"]))
+                 for pk in prev if pk["accepted"] < pk["of"]]
+    cands = combos(a.stage) + ([] if a.stage == 1 else [()])  # () = keep the base
+    jobs = [(base, i, j, c, st, seed, a.duration) for i, j in knots for c in cands
+            for st, seed in STARTS]
+    t0 = time.perf_counter()
+    with get_context("spawn").Pool(a.workers, initializer=_init) as pool:
+        runs = pool.map(_job, jobs, chunksize=4)
+    wall = time.perf_counter() - t0
+    chosen = {k: v.copy() for k, v in base.items()}
+    picks = []
+    for i, j in knots:
+        best = None
+        for c in cands:
+            rs = [r for r in runs if (r["i"], r["j"], r["combo"]) == (i, j, c)]
+            sc = score(rs, a.duration)
+            if best is None or sc > best[0]:
+                best = (sc, c, sum(r["accepted"] for r in rs))
+        sc, c, n_ok = best
+        chosen = _apply(chosen, i, j, c)
+        picks.append({"speed": P.SPEED_KNOTS[i], "slope_deg": P.SLOPE_KNOTS_DEG[j],
+                      "combo": [list(x) for x in c], "score": sc, "accepted": n_ok,
+                      "of": len(STARTS)})
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    policy_io.atomic_write_text(out / "sweep.json", json.dumps(
+        {"base": a.base, "stage": a.stage, "duration_s": a.duration, "runs": len(runs),
+         "wall_s": round(wall, 1), "picks": picks, "all": runs}, indent=1))
+    policy_io.save_policy(out / "policy.npz", chosen, dict(
+        {k: meta[k] for k in meta if k in ("optimiser", "seed", "fitness", "grid")},
+        note=f"seed sweep stage {a.stage} ({', '.join(STAGES[a.stage])}) on {a.base}"))
+    for pk in picks:
+        print(pk)
+    print(f"{len(runs)} runs, {wall:.0f} s; accepted picks: "
+          f"{sum(pk['accepted'] for pk in picks)}/{len(picks) * len(STARTS)}")
+
+
+if __name__ == "__main__":
+    main()
