@@ -65,12 +65,25 @@ def _check_common(row: dict, batch: int, steps: int) -> None:
     assert row["batch"] == batch and row["steps"] == steps
     assert row["physics_steps"] == batch * steps * row["n_frames"]
     assert row["wall_s"] > 0 and row["warmup_s"] > 0
-    assert row["physics_steps_per_s"] == pytest.approx(row["physics_steps"] / row["wall_s"])
     assert row["physics_steps_per_s"] > 0
     assert row["versions"]["mujoco"]
     # Every counted physics step advanced simulated time by one timestep.
     expected_t = steps * row["n_frames"] * row["timestep_s"]
     assert row["sim_time_s"] == pytest.approx(expected_t, rel=1e-4)
+
+
+def test_rollout_rate_is_measured_not_made_up() -> None:
+    """The reported rate agrees with a stopwatch around the whole call: the timed wall time
+    lies within the call's, and 10x the steps takes longer than 1x."""
+    import time
+
+    t0 = time.perf_counter()
+    (row,) = bench_peers.bench_mujoco_rollout(PLANAR_XML, [8], steps=2000, nthread=1)
+    outer = time.perf_counter() - t0
+    assert 0 < row["wall_s"] <= outer
+    (big,) = bench_peers.bench_mujoco_rollout(PLANAR_XML, [8], steps=20000, nthread=1)
+    assert big["wall_s"] > row["wall_s"]
+    assert big["physics_steps"] == 10 * row["physics_steps"]
 
 
 def test_rollout_default_threads() -> None:

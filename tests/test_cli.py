@@ -25,6 +25,9 @@ def test_replay_json_plot_snapshots(tmp_path):
     assert r["backend"] == "cpu" and r["push"]["force_n"] == -60.0
     assert set(r["push"]) >= {"force_n", "duration_s", "start_s", "peak_speed", "recovery_steps"}
     assert len(r["touchdown_times_s"]) == r["steps"] == len(r["footholds_x"])
+    # and the robot walked through the backward push: no fall, >= 8 steps forward in 6 s
+    assert not r["fell"] and r["steps"] >= 8 and r["footholds_x"][-1] > 3.0
+    assert r["push"]["peak_speed"] < 0.9  # the backward push slowed it below the 1 m/s command
     assert (tmp_path / "p.png").stat().st_size > 1000
     assert (tmp_path / "s.png").stat().st_size > 1000
 
