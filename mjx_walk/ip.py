@@ -37,10 +37,10 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
 class ActionBounds(NamedTuple):
     """Bounds of the two IP actions (the RL action box [-1, 1]^2 maps affinely onto them).
 
-    theta_min, theta_max: step half-angle (rad). 0.05 rad is a 9.5 cm step for l = 0.95 m;
+    theta_min, theta_max: step half-angle (rad). 0.05 rad is a 9 cm step for l = 0.88 m;
       0.6 rad (a 1.07 m step) is past the longest human step at a run-walk transition.
-    push_max: push-off impulse bound (N s). 70 N s is 2.5 m l (rad/s) for the 30 kg, 0.95 m robot:
-      more than the steady push at 2 m/s (about 40 N s) with room for recovery.
+    push_max: push-off impulse bound (N s). 70 N s is 2.7 m l (rad/s) for the 30 kg robot with
+      l = 0.88 m: more than the steady push at 2 m/s (about 40 N s) with room for recovery.
     """
 
     theta_min: float = 0.05
@@ -65,7 +65,8 @@ class RewardParams(NamedTuple):
     which restores the trade-off: push-off favours short steps, swing effort long ones. The
     defaults (a2 = a3 = 1, sw_scale = 1, e_scale = 0.4) came from a grid search for the closest
     match to the human law step ~ 0.7 m (v / 1.25 m/s)^0.42 with costs that matter (each term
-    0.5-0.9 at 1-2 m/s). For l = 0.95 m, m = 30 kg the reward-optimal steady step is 0.35 m at
+    0.5-0.9 at 1-2 m/s). For l = 0.95 m (the first leg estimate; the robot's is 0.88 m),
+    m = 30 kg the reward-optimal steady step is 0.35 m at
     0.2 m/s, 0.47 m at 0.5, 0.60 m at 1.25 and 0.61 m at 2 m/s (the human law: 0.32, 0.48, 0.70,
     0.85: within 35 %, shorter at speed). The scales are relative (g, m g l), so they carry over.
     """

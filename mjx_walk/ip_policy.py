@@ -16,6 +16,9 @@ import numpy as np
 
 from mjx_walk import ip
 from mjx_walk.arrays import namespace
+from mjx_walk.model import RobotSpec
+
+IP_LEG = RobotSpec().ip_leg_length  # m: the robot's standing CoM height, the IP's leg
 
 IP_TABLE_VDES = np.linspace(0.2, 2.0, 10)  # commanded speed (m/s), table axis 0
 IP_TABLE_OMEGA = np.linspace(0.0, 3.0, 32)  # mid-stance stance-leg angular speed (rad/s), axis 1
@@ -97,8 +100,8 @@ def tabulate(
 def analytic_tables(
     *,
     g: float = ip.G,
-    leg: float = 0.95,
-    mass: float = 30.0,
+    leg: float = IP_LEG,
+    mass: float = RobotSpec().total_mass,
     params: ip.RewardParams = ip.DEFAULT_REWARD,
     bounds: ip.ActionBounds = ip.DEFAULT_BOUNDS,
     n_theta: int = 111,

@@ -92,6 +92,18 @@ class RobotSpec:
         return self.thigh_length + self.shank_length + self.ankle_height
 
     @property
+    def ip_leg_length(self) -> float:
+        """Standing CoM height above the soles (m): the inverted pendulum's leg length for the
+        IP model of foot placement (the robot's CoM-to-foot distance in stance is about this)."""
+        hip = self.leg_length
+        knee = self.shank_length + self.ankle_height
+        parts = [(self.hat_mass, hip + self.hat_com_frac * self.hat_length),
+                 (2 * self.thigh_mass, hip - self.thigh_com_frac * self.thigh_length),
+                 (2 * self.shank_mass, knee - self.shank_com_frac * self.shank_length),
+                 (2 * self.foot_mass, self.ankle_height / 2)]
+        return sum(m * z for m, z in parts) / self.total_mass
+
+    @property
     def hat_mass(self) -> float:
         """Head-arms-trunk mass (kg), the remainder of the total mass."""
         return self.total_mass - 2.0 * (self.thigh_mass + self.shank_mass + self.foot_mass)

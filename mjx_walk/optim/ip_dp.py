@@ -18,6 +18,10 @@ from typing import NamedTuple
 import numpy as np
 
 from mjx_walk import ip
+from mjx_walk.model import RobotSpec
+
+IP_LEG = RobotSpec().ip_leg_length  # m: the robot's standing CoM height, the IP's leg
+MASS = RobotSpec().total_mass
 
 
 class DPGrid(NamedTuple):
@@ -66,8 +70,8 @@ def solve_dp(
     gamma: float = 0.95,
     grid: DPGrid = DEFAULT_GRID,
     g: float = ip.G,
-    leg: float = 0.95,
-    mass: float = 30.0,
+    leg: float = IP_LEG,
+    mass: float = MASS,
     params: ip.RewardParams = ip.DEFAULT_REWARD,
     bounds: ip.ActionBounds = ip.DEFAULT_BOUNDS,
     tol: float = 1e-7,
@@ -145,8 +149,8 @@ def greedy_action(
     v_index: np.ndarray,
     *,
     g: float = ip.G,
-    leg: float = 0.95,
-    mass: float = 30.0,
+    leg: float = IP_LEG,
+    mass: float = MASS,
     params: ip.RewardParams = ip.DEFAULT_REWARD,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact greedy action argmax_a r + gamma V(omega') at arbitrary omega (not just grid points).
@@ -178,8 +182,8 @@ def rollout_return(
     horizon: int,
     gamma: float,
     g: float = ip.G,
-    leg: float = 0.95,
-    mass: float = 30.0,
+    leg: float = IP_LEG,
+    mass: float = MASS,
     params: ip.RewardParams = ip.DEFAULT_REWARD,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Discounted return of a policy from start states, in the true (continuous) IP model.

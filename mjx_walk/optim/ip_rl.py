@@ -49,7 +49,11 @@ from brax.training.agents.ppo import train as ppo
 from tqdm.auto import tqdm
 
 from mjx_walk import brax_compat, ip, ip_policy
+from mjx_walk.model import RobotSpec
 from mjx_walk.optim import ip_dp
+
+ROBOT = RobotSpec()
+IP_LEG = ROBOT.ip_leg_length  # m: the robot's standing CoM height, the IP's leg
 
 
 def default_config(quick: bool = False) -> dict:
@@ -64,7 +68,7 @@ def default_config(quick: bool = False) -> dict:
       sizes), dp (``ip_dp.DPGrid``), eval (omega0_factors, horizon).
     """
     cfg = {
-        "ip": {"g": ip.G, "leg": 0.95, "mass": 30.0},
+        "ip": {"g": ip.G, "leg": IP_LEG, "mass": ROBOT.total_mass},
         "reward": ip.RewardParams()._asdict(),
         "bounds": ip.ActionBounds()._asdict(),
         "vdes_range": [0.2, 2.0],
