@@ -207,6 +207,8 @@ def train(
         kg = jax.random.fold_in(key, g)
         k_ask, k_tell = (jax.random.split(k, R) for k in jax.random.split(kg))
         z, state = ask(k_ask, state, hp)
+        if g == 0:  # the starting point itself is a candidate: the best never falls below it
+            z = z.at[:, 0].set(0.0)
         if sharding is None:
             fit, means = eval_fn(z)
         else:  # every process holds the same z; each device simulates its slice of it
