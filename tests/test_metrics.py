@@ -1,6 +1,7 @@
 """Metric definitions on synthetic trajectories."""
 
 import numpy as np
+import pytest
 
 from mjx_walk import metrics
 
@@ -105,8 +106,9 @@ def test_fitness_terms_on_synthetic_metrics():
     assert {k for k in base if float(crouch[k][0]) != float(base[k][0])} == {"knee", "accepted"}
     shuffle = F.terms(dict(good, cadence_steps_per_s=np.array([4.3])), np.array([1.0]), 8.0)
     assert abs(float(shuffle["cadence"][0]) + (4.3 - F.CADENCE_OK)) < 1e-9
-    assert {k for k in base if float(shuffle[k][0]) != float(base[k][0])} == {"cadence",
-                                                                               "accepted"}
+    assert {k for k in base if float(shuffle[k][0]) != float(base[k][0])} == {
+        "cadence", "accepted", "human_cadence"}
+    assert float(base["human_cadence"][0]) == pytest.approx(-abs(2.0 - 1.65))
     slow = F.terms(dict(good, mean_speed=np.array([0.85])), np.array([1.0]), 8.0)
     assert float(slow["speed_ok"][0]) == 0.0 and abs(float(slow["speed"][0]) - 0.85) < 1e-9
     fell = F.terms(dict(good, fell=np.array([True]), fall_time_s=np.array([2.0])),

@@ -16,6 +16,11 @@ from mjx_walk.metrics import accepted
 
 KNEE_OK_DEG = 8.0  # stance-knee flexion free of cost (the acceptance bound is 10 deg)
 CADENCE_OK = 2.3  # steps/s free of cost (the acceptance bound is 2.5)
+# Human walking cadence rises slower than speed, so step length rises with speed: about
+# 1.0 + 0.65 v steps/s (1.3 at 0.5 m/s, 1.8 at 1.25, 2.3 at 2; preferred-speed data, e.g.
+# Grieve & Gear 1966, Dean 1965). Regions are tuned apart, so this prior is what keeps the step
+# length rising from one speed to the next.
+HUMAN_CADENCE = (1.0, 0.65)  # steps/s = a + b v
 
 DEFAULT_WEIGHTS = {
     "survival": 3.0,  # fraction of the episode before a fall
@@ -26,6 +31,7 @@ DEFAULT_WEIGHTS = {
     "knee": 1.5,  # minus the mean stance-knee flexion beyond KNEE_OK_DEG, per 10 deg
     "cadence": 1.0,  # minus the cadence beyond CADENCE_OK, per step/s
     "torque": 0.3,  # minus the mean squared normalised joint torque
+    "human_cadence": 0.7,  # minus |cadence - HUMAN_CADENCE(v)|, per step/s
 }
 
 
@@ -64,13 +70,18 @@ def _cadence(s, cmd, duration, xp):
     return -xp.maximum(c - CADENCE_OK, 0.0)
 
 
+def _human_cadence(s, cmd, duration, xp):
+    c = xp.where(s["fell"], 0.0, s["cadence_steps_per_s"])
+    return -xp.abs(c - (HUMAN_CADENCE[0] + HUMAN_CADENCE[1] * cmd))
+
+
 def _torque(s, cmd, duration, xp):
     return -s["torque_use"]
 
 
 TERMS = {"survival": _survival, "speed": _speed, "speed_ok": _speed_ok, "accepted": _accepted,
          "cot": _cot,
-         "knee": _knee, "cadence": _cadence, "torque": _torque}
+         "knee": _knee, "cadence": _cadence, "torque": _torque, "human_cadence": _human_cadence}
 
 
 def terms(summary: dict, speed_cmd: Any, duration: float) -> dict:
