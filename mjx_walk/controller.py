@@ -24,7 +24,6 @@ from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
 from mjx_walk.arrays import cond
 from mjx_walk.model import RobotSpec
-from mjx_walk.params import at_command
 
 G = RobotSpec().gravity
 _SPEC = RobotSpec()  # segment lengths for the swing-leg geometry
@@ -104,9 +103,9 @@ def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
 
 
 def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) -> CtrlState:
-    """Controller state at the start of an episode: left stance, the nominal IP decision."""
+    """Controller state at the start of an episode: left stance, the nominal IP decision
+    (``p`` at the command, :func:`mjx_walk.params.at_command`)."""
     v = xp.asarray(v_des) * 1.0
-    p = at_command(xp, p, v, slope)
     theta_star, omega_star, push_star = nominal(xp, p, v, slope, xp.asarray(leg) * 1.0, mass)
     zero = 0.0 * v
     return CtrlState(
@@ -262,7 +261,9 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
 
     Args:
       xp: numpy or jax.numpy.
-      p: parameter dict (:mod:`mjx_walk.params`), unbatched.
+      p: the parameter values at this command, unbatched (:func:`mjx_walk.params.at_command`
+        of the policy: the command is constant in an episode, so the runners resolve the
+        tables once per episode, not every control step).
       cs: controller state; obs: descriptors of the current instant.
       v_des: commanded speed (m/s); slope (rad, uphill +); dt: control period (s);
       mass: total robot mass (kg).
@@ -271,7 +272,6 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
       ``(ctrl, cs_next, info)`` with ctrl the 6 joint torques (N m) in actuator order
       ``[hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]``, clipped to the limits.
     """
-    p = at_command(xp, p, v_des, slope)  # the policies' values at this command
     ph = supervise(xp, p, cs, obs, dt)
     legs = split_legs(xp, obs, ph.stance)
     bal = balance(xp, p, cs, obs, ph, v_des, slope, mass)

@@ -42,10 +42,11 @@ class Descriptive:
         self.p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
 
     def start(self, mc, d, scn, duration):
-        return episode.start(np, self.p, mc, d, scn, duration)
+        self.pc = episode.policy_at(np, self.p, scn)  # the command is fixed for the episode
+        return episode.start(np, self.pc, mc, d, scn, duration)
 
     def act(self, mc, cs, d, scn, dt):
-        return episode.act(np, self.p, mc, cs, d, scn, dt)
+        return episode.act(np, self.pc, mc, cs, d, scn, dt)
 
 
 class Runner:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjx_walk import controller, descriptors, metrics
+from mjx_walk import controller, descriptors, metrics, params
 from mjx_walk import model as robot
 from mjx_walk.scenario import Scenario, extra_gravity_force
 
@@ -64,8 +64,15 @@ def external_forces(xp, mc: robot.ModelConsts, scn: Scenario, t):
     return xp.concatenate([f, xp.zeros_like(f)], axis=1)
 
 
+def policy_at(xp, p: dict, scn: Scenario) -> dict:
+    """The policy's values at the scenario's command (:func:`mjx_walk.params.at_command`): what
+    :func:`start` and :func:`act` take, resolved once per episode."""
+    return params.at_command(xp, p, scn.speed, scn.slope)
+
+
 def start(xp, p: dict, mc: robot.ModelConsts, d, scn: Scenario, duration: float):
-    """Controller state and metric accumulators at t = 0 (``d`` after forward kinematics)."""
+    """Controller state and metric accumulators at t = 0 (``d`` after forward kinematics;
+    ``p`` from :func:`policy_at`)."""
     obs = descriptors.observe(xp, mc, d)
     cs = controller.initial_state(xp, p, scn.speed, scn.slope, mc.leg_length,
                                   mc.total_mass, obs.ankle[0, 0])
@@ -74,7 +81,8 @@ def start(xp, p: dict, mc: robot.ModelConsts, d, scn: Scenario, duration: float)
 
 
 def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float):
-    """Observe and run the controller: (obs, ctrl, cs_next, info)."""
+    """Observe and run the controller (``p`` from :func:`policy_at`): (obs, ctrl, cs_next,
+    info)."""
     obs = descriptors.observe(xp, mc, d)
     ctrl, cs, info = controller.step(xp, p, cs, obs, scn.speed, scn.slope, dt, mc.total_mass)
     return obs, ctrl, cs, info

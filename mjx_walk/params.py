@@ -30,18 +30,24 @@ import numpy as np
 SPEED_KNOTS: tuple[float, ...] = tuple(round(0.2 * i, 6) for i in range(1, 11))  # m/s
 SLOPE_KNOTS_DEG: tuple[float, ...] = (-10.0, 0.0, 10.0)
 NV, NS = len(SPEED_KNOTS), len(SLOPE_KNOTS_DEG)
+_SLOPE_KNOTS_RAD = tuple(float(x) for x in np.deg2rad(SLOPE_KNOTS_DEG))
 IP_TABLE_SHAPE = (10, 32)  # (v_des grid, omega grid) of mjx_walk.ip_policy
 
 
 def _tent(xp, x, knots):
     """Piecewise-linear interpolation weights of ``x`` over sorted ``knots`` (new last axis),
     held constant outside; the weights sum to 1 and are one-hot at a knot."""
-    k = np.asarray(knots, dtype=np.float64)
-    below = np.r_[k[1] - k[0], np.diff(k)]  # spacing to the knot below
-    above = np.r_[np.diff(k), k[-1] - k[-2]]
+    k, below, above = _knot_gaps(tuple(knots))
     x = xp.clip(x, k[0], k[-1])[..., None]
     w = xp.where(x <= k, 1.0 - (k - x) / below, 1.0 - (x - k) / above)
     return xp.clip(w, 0.0, 1.0)
+
+
+@functools.cache
+def _knot_gaps(knots: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    k = np.asarray(knots, dtype=np.float64)
+    d = np.diff(k)
+    return k, np.concatenate([d[:1], d]), np.concatenate([d, d[-1:]])  # gaps below / above
 
 
 def speed_weights(xp, v):
@@ -52,7 +58,7 @@ def speed_weights(xp, v):
 def features(xp, v, sigma):
     """(..., NV, NS) bilinear weights of the command ``(v m/s, sigma rad)`` over the knots; a
     ``table`` policy's value is ``(features * table).sum((-2, -1))``."""
-    ws = _tent(xp, sigma, np.deg2rad(SLOPE_KNOTS_DEG))
+    ws = _tent(xp, sigma, _SLOPE_KNOTS_RAD)
     return speed_weights(xp, v)[..., :, None] * ws[..., None, :]
 
 

@@ -68,6 +68,7 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
     def run(p, scn, qpos0, qvel0):
         d = mjx.make_data(mx).replace(qpos=qpos0, qvel=qvel0)
         d = mjx.forward(mx, d)
+        p = episode.policy_at(jnp, p, scn)  # tables -> values, once per episode
         cs, acc = episode.start(jnp, p, mc, d, scn, duration)
 
         def body(carry, i):

@@ -38,16 +38,21 @@ def _mid_walk_data(runner, default_params, seconds=1.3):
 def test_same_torques_numpy_and_jax(runner, default_params):
     m, d, mc, scn = _mid_walk_data(runner, default_params)
     obs = descriptors.observe(np, mc, d)
-    cs, _ = episode.start(np, default_params, mc, d, scn, 5.0)
+    pc = episode.policy_at(np, default_params, scn)
+    cs, _ = episode.start(np, pc, mc, d, scn, 5.0)
     cs = cs._replace(stance=np.asarray(1), t_step=np.asarray(0.2), foot_x=obs.ankle[1, 0] - 0.05)
     dt = 0.004
-    u_np, cs_np, _ = controller.step(np, default_params, cs, obs, scn.speed, scn.slope, dt, 30.0)
+    u_np, cs_np, _ = controller.step(np, pc, cs, obs, scn.speed, scn.slope, dt, 30.0)
 
     pj = {k: jnp.asarray(v) for k, v in default_params.items()}
     obs_j = descriptors.Obs(*[jnp.asarray(x) for x in obs])
     cs_j = controller.CtrlState(*[jnp.asarray(x) for x in cs])
-    u_j, cs_j2, _ = jax.jit(lambda p, c, o: controller.step(
-        jnp, p, c, o, jnp.asarray(1.0), jnp.deg2rad(3.0), dt, 30.0))(pj, cs_j, obs_j)
+
+    def step_j(p, c, o):
+        v, sl = jnp.asarray(1.0), jnp.deg2rad(3.0)
+        return controller.step(jnp, P.at_command(jnp, p, v, sl), c, o, v, sl, dt, 30.0)
+
+    u_j, cs_j2, _ = jax.jit(step_j)(pj, cs_j, obs_j)
     np.testing.assert_allclose(np.asarray(u_j), u_np, rtol=2e-4, atol=2e-3)
     for a, b in zip(cs_np, cs_j2, strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-4)
