@@ -263,7 +263,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     Args:
       out: run folder. config: a config dict (see ``PRESETS``); seed: master seed;
       resume: continue from the latest checkpoint in ``out`` (config.json must match).
-      base: starting policy (default: the shipped policy).
+      base: starting policy (default: the run's own ``base.npz`` when resuming, else the
+        shipped policy).
       time_budget_s: stop cleanly (after a checkpoint) once this much wall time has passed in
         this call; ``--resume`` continues exactly where it stopped.
       refine_steps: after the last generation of a one-region run, this many forward-mode
@@ -283,6 +284,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     out.mkdir(parents=True, exist_ok=True)
     policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
 
+    if resume and base is None and (out / "base.npz").exists():
+        base = policy_io.load_policy(out / "base.npz")[0]  # continue from the run's own start
     prob = Problem(cfg, base)
     if not (out / "base.npz").exists():  # the starting policy: export rebuilds the run from it
         policy_io.save_policy(out / "base.npz", prob.base, {"role": "train-es starting point"})
