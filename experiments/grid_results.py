@@ -61,6 +61,27 @@ def summarize(runs: list[dict]) -> dict:
     }
 
 
+def paper_claims(policy: str) -> dict:
+    """The demo's claims with this policy: 60 s at 0.65 m/s from rest in plain MuJoCo and in MJX,
+    and the paper's 100 N x 0.2 s push at 5 s (plain MuJoCo)."""
+    from mjx_walk import cpu, metrics, policy_io, rollout, scenario
+
+    p = policy_io.load_policy(policy)[0]
+    runner = cpu.Runner()
+    scn = scenario.make(0.65, 0.0, None, "rest", 0)
+    c, _ = cpu.replay_json(runner, p, scn, 60.0, policy=policy)
+    s, acc, _ = rollout.replay(p, scn, 60.0)
+    m = metrics.to_json(s, acc, scn, duration=60.0, backend="mjx", controller="descriptive",
+                        policy=policy, wall_s=0.0)
+    push, _ = cpu.replay_json(runner, p, scenario.make(0.65, 0.0, (100.0, 0.2, 5.0), "rest", 0),
+                              12.0, policy=policy)
+    keep = ("fell", "mean_speed", "steps", "steps_to_speed", "mean_stance_knee_deg",
+            "cost_of_transport", "cadence_steps_per_s", "mean_step_length_m")
+    return {"rest_0.65_60s_cpu": {k: c[k] for k in keep},
+            "rest_0.65_60s_mjx": {k: m[k] for k in keep},
+            "push_100N_0.2s_at_5s_cpu": dict({k: push[k] for k in keep}, push=push["push"])}
+
+
 def table(runs: list[dict]) -> str:
     speeds = sorted({r["speed_cmd"] for r in runs})
     slopes = sorted({r["slope_deg"] for r in runs})
@@ -89,6 +110,7 @@ def main() -> None:
     runs = {b: run_grid(a.policy, b, a.speeds, a.slopes, a.duration, "both", a.seeds)
             for b in a.backends.split(",")}
     off = run_grid(a.policy, "cpu", "0.3:1.9:0.2", "-7.5:7.5:5", a.duration, "both", 1)
+    claims = paper_claims(a.policy)
     import jax
 
     res = {
@@ -99,6 +121,7 @@ def main() -> None:
         "acceptance": "no fall; mean speed over the last 5 s within 10 % of the command; mean "
                       "stance-knee flexion <= 10 deg; cadence over the last 5 s <= 2.5 steps/s",
         "summary": {b: summarize(r) for b, r in runs.items()} | {"off_grid": summarize(off)},
+        "paper_claims": claims,
         "runs": runs,
         "off_grid": off,
     }
