@@ -27,8 +27,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from mjx_walk.arrays import namespace
+from mjx_walk.model import RobotSpec
 
-G = 9.81
+G = RobotSpec().gravity  # m/s^2, the robot model's (the interface's default g = 9.81)
 
 # Gauss-Legendre rule on [-1, 1] for the swing-time quadrature (see ``swing_time``).
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(12)

@@ -81,6 +81,24 @@ def test_cadence_and_step_length_over_the_last_5_s():
     assert abs(float(s2["mean_step_length_m"]) - 0.15) < 1e-9
 
 
+def test_peak_speed_is_taken_in_the_push_direction():
+    """Forward push: the largest forward speed in the window; backward push: the most negative
+    (here the robot is pushed back to -0.3 m/s while walking at 0.6)."""
+    speeds = [0.6, 0.9, 1.2, 0.8, -0.3, 0.4, 0.6]
+    for sign, want in ((1.0, 1.2), (-1.0, -0.3)):
+        a = metrics.init(np, np.float64(0.0), 10.0)
+        for k, v in enumerate(speeds):
+            a = metrics.update(
+                np, a, t=np.float64(2.0 + 0.1 * k), dt=0.1, com_x=np.float64(0.0),
+                v_fw=np.float64(v), fell_now=np.bool_(False), touchdown=np.bool_(False),
+                foothold=np.float64(0.0), ctrl=np.zeros(6), qd_act=np.zeros(6),
+                stance_knee=np.float64(0.0), flight=np.bool_(False), push_start=2.0,
+                push_sign=sign)
+        s = metrics.summarize(np, a, speed_cmd=0.6, push_start=2.0, push_force=100.0 * sign,
+                              total_mass=30.0)
+        assert float(s["peak_speed"]) == want
+
+
 def test_acceptance_bounds():
     ok = dict(fell=False, speed_cmd=1.0, mean_speed=0.95, mean_stance_knee_deg=9.0,
               cadence_steps_per_s=2.2)
