@@ -94,7 +94,7 @@ def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, q
     marks a physics step that produced a non-finite state (counted as a fall)."""
     return metrics.update(
         xp, acc, t=t, dt=dt, com_x=obs.com[0],
-        v_fw=descriptors.forward_speed(xp, obs, scn.slope),
+        v_fw=obs.com_vel[0],  # along the ground, as every speed metric
         fell_now=descriptors.fallen(xp, obs, scn.slope) | diverged, touchdown=info.touchdown,
         foothold=info.foothold, ctrl=ctrl, qd_act=qd_act, stance_knee=info.stance_knee,
         flight=info.flight, push_start=xp.where(scn.push_force != 0.0, scn.push_start, 1e9),
