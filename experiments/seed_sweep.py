@@ -95,15 +95,21 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     ap.add_argument("--stage", type=int, default=1, choices=sorted(STAGES))
     ap.add_argument("--only-failing", default=None,
-                    help="sweep.json of an earlier stage: sweep only its unaccepted knots")
+                    help="sweep.json of an earlier stage (or a grid_results grid.json): sweep "
+                         "only the knots with unaccepted runs")
     a = ap.parse_args()
     base, meta, _ = policy_io.load_policy(a.base)
     knots = [(i, j) for i in range(P.NV) for j in range(P.NS)]
-    if a.only_failing:
+    if a.only_failing and a.only_failing.endswith("grid.json"):  # knots with a failing run
+        runs0 = json.loads(Path(a.only_failing).read_text())["runs"]["cpu"]
+        knots = sorted({(P.SPEED_KNOTS.index(r["speed_cmd"]),
+                         P.SLOPE_KNOTS_DEG.index(r["slope_deg"])) for r in runs0
+                        if r["slope_deg"] in P.SLOPE_KNOTS_DEG and not acceptance(r)})
+    elif a.only_failing:
         prev = json.loads(Path(a.only_failing).read_text())["picks"]
         knots = [(P.SPEED_KNOTS.index(pk["speed"]), P.SLOPE_KNOTS_DEG.index(pk["slope_deg"]))
                  for pk in prev if pk["accepted"] < pk["of"]]
-    cands = combos(a.stage) + ([] if a.stage == 1 else [()])  # () = keep the base
+    cands = combos(a.stage) + [()]  # () = keep the base: a pick is never worse than it
     jobs = [(base, i, j, c, st, seed, a.duration) for i, j in knots for c in cands
             for st, seed in STARTS]
     t0 = time.perf_counter()
