@@ -119,6 +119,14 @@ def make_strategy(cfg: dict, dim: int):
     return es, hp
 
 
+def init_states(prob: Problem, key):
+    """The strategy, its hyperparameters and one ES state per region (leading axis R), each
+    centred on the problem's starting point (z = 0)."""
+    es, hp = make_strategy(prob.cfg, prob.dim)
+    keys = jax.random.split(key, prob.n_regions)
+    return es, hp, jax.vmap(lambda k: es.init(k, jnp.zeros(prob.dim), hp))(keys)
+
+
 def _write_csv(path: Path, rows: list[dict]) -> None:
     buf = io.StringIO()
     if rows:
@@ -177,11 +185,9 @@ def train(
       ``{"fitness_best", "generations", "env_steps", "wall_s", "rows", "best_z", "best_f"}``.
     """
     cfg = prob.cfg
-    es, hp = make_strategy(cfg, prob.dim)
     R = prob.n_regions
     key = jax.random.key(seed)
-    init = jax.vmap(lambda k: es.init(k, jnp.zeros(prob.dim), hp))
-    state = init(jax.random.split(jax.random.fold_in(key, 10**6), R))
+    es, hp, state = init_states(prob, jax.random.fold_in(key, 10**6))
     sharding = population_sharding(cfg.get("devices"))
     if sharding is not None and int(cfg["popsize"]) % len(sharding.mesh.devices.flat):
         raise ValueError("popsize must be a multiple of the device count to shard it")
@@ -295,9 +301,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     start = None
     if resume and mngr.latest_step() is not None:
         step = mngr.latest_step()
-        es_, hp = make_strategy(cfg, prob.dim)
-        state0 = jax.vmap(lambda k: es_.init(k, jnp.zeros(prob.dim), hp))(
-            jax.random.split(jax.random.key(0), prob.n_regions))
+        state0 = init_states(prob, jax.random.key(0))[2]  # only its structure matters
         tmpl = Checkpoint(state0, np.zeros(prob.n_regions), np.zeros((prob.n_regions, prob.dim)),
                           0.0, prob.x0, prob.x0).as_dict()
         ck = mngr.restore(step, args=ocp.args.StandardRestore(tmpl))
