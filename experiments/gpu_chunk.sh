@@ -14,9 +14,12 @@ export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
   > "$OUT/machine.txt" 2>&1
 args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz")
 if [ -f runs/grid_campaign.tgz ]; then args+=(--unpack runs/grid_campaign.tgz)
-elif [ -f experiments/results/campaign_base.npz ]; then  # start where the CPU campaign got
-  args+=(--base experiments/results/campaign_base.npz); fi
+else args+=(--base checkpoints/default.npz); fi  # first chunk: start from the shipped policy
 [ -n "$pop" ] && args+=(--popsize "$pop")
+# optional: BENCH=1024,16384 runs `mjx-walk bench` first (closed-loop steps/s on this card)
+if [ -n "${BENCH:-}" ]; then
+  python3 -m mjx_walk.cli bench --batch "$BENCH" --duration 2 2>&1 | grep -v -i warp \
+    | tee "$OUT/bench.jsonl" | tail -4; fi
 python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -5
 cp runs/grid_campaign/{policy.npz,metrics.csv,chunks.jsonl,config.json} "$OUT/" 2>/dev/null
 tail -3 runs/grid_campaign/metrics.csv | cut -c1-400
