@@ -56,6 +56,24 @@ def _freeze(pred, d_old, d_new):
         qacc_warmstart=jnp.where(pred, d_old.qacc_warmstart, d_new.qacc_warmstart))
 
 
+def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data, scn: Scenario,
+                 t, dt: float):
+    """One control period of ONE environment: observe, run the controller, apply slope gravity
+    and the push, integrate ``episode.CTRL_SUBSTEPS`` physics steps. The rollout's scan and the
+    Playground-style environment both call this (one source for the closed loop).
+
+    ``p``: parameter values at the command (:func:`mjx_walk.episode.policy_at`); ``t``: time at
+    the start of the period, s. Returns (obs, ctrl, cs_next, info, d_next, finite) where
+    ``finite`` is false if the physics produced a non-finite state.
+    """
+    obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt)
+    d2 = d.replace(ctrl=ctrl, xfrc_applied=episode.external_forces(jnp, mc, scn, t))
+    for _ in range(episode.CTRL_SUBSTEPS):
+        d2 = mjx.step(mx, d2)
+    finite = jnp.isfinite(d2.qpos).all() & jnp.isfinite(d2.qvel).all()
+    return obs, ctrl, cs2, info, d2, finite
+
+
 def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
     """``f(params, scn, qpos0, qvel0) -> (summary, acc[, log])`` for ONE environment (vmap it).
 
@@ -74,11 +92,7 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
         def body(carry, i):
             d, cs, acc = carry
             t_now = i * dt
-            obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt)
-            d2 = d.replace(ctrl=ctrl, xfrc_applied=episode.external_forces(jnp, mc, scn, t_now))
-            for _ in range(episode.CTRL_SUBSTEPS):
-                d2 = mjx.step(mx, d2)
-            finite = jnp.isfinite(d2.qpos).all() & jnp.isfinite(d2.qvel).all()
+            obs, ctrl, cs2, info, d2, finite = control_step(mx, mc, p, cs, d, scn, t_now, dt)
             acc2 = episode.record(jnp, acc, obs, ctrl, info, scn, t_now + dt, dt,
                                   d2.qvel[3:9], diverged=~finite)
             keep = acc2.fell
