@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_walk.metrics import acceptance
+from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,8 +51,8 @@ def summarize(runs: list[dict]) -> dict:
         "runs": len(runs),
         "accepted": int(sum(acceptance(r) for r in runs)),
         "fell": int(sum(r["fell"] for r in runs)),
-        "within_10pct": int(sum((not r["fell"]) and abs(r["mean_speed"] - r["speed_cmd"])
-                                <= 0.1 * r["speed_cmd"] for r in runs)),
+        "within_10pct": int(sum((not r["fell"]) and speed_error(np, r["mean_speed"], r["speed_cmd"])
+                                <= SPEED_TOL for r in runs)),
         "max_stance_knee_deg": max(r["mean_stance_knee_deg"] for r in runs),
         "max_cadence": max(r["cadence_steps_per_s"] for r in runs),
         "flat_step_length_by_speed": dict(zip([f"{v:g}" for v in sorted(by_speed)], lengths,

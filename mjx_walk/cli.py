@@ -307,14 +307,14 @@ def cmd_grid(a) -> int:
             for k in ("touchdown_times_s", "footholds_x", "step_speeds"):
                 r.pop(k, None)
     wall = time.perf_counter() - t0
-    from mjx_walk.metrics import acceptance
+    from mjx_walk.metrics import SPEED_TOL, acceptance
 
     print(f"{'speed':>6} {'slope':>6} {'start':>7} {'seed':>4} {'fell':>5} {'mean_v':>7} "
           f"{'err%':>6} {'steps':>5} {'to_spd':>6} {'knee':>5} {'cad':>5} {'CoT':>5} {'ok':>3}")
     ok = within = 0
     for r in results:
-        err = 100 * abs(r["mean_speed"] - r["speed_cmd"]) / r["speed_cmd"]
-        within += (not r["fell"]) and err <= 10
+        err = 100 * r["speed_error"]
+        within += (not r["fell"]) and r["speed_error"] <= SPEED_TOL
         r["accepted"] = acceptance(r)
         ok += r["accepted"]
         print(f"{r['speed_cmd']:6.2f} {r['slope_deg']:6.1f} {r['start']:>7} {r['seed']:4d} "

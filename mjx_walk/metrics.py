@@ -27,10 +27,17 @@ KNEE_MAX_DEG = 10.0  # acceptance: mean stance-knee flexion at most this (near s
 CADENCE_MAX = 2.5  # acceptance: touchdowns per second at most this (human walking ~1.8-2.2)
 
 
+def speed_error(xp, mean_speed, speed_cmd):
+    """Relative speed error |mean_speed - speed_cmd| / speed_cmd (dimensionless, elementwise):
+    the one definition behind acceptance, fitness, the grid table, heat maps and reports.
+    ``mean_speed`` is the CoM speed along the ground over the last 5 s (``summarize``)."""
+    return xp.abs(mean_speed - speed_cmd) / xp.maximum(speed_cmd, 1e-6)
+
+
 def accepted(xp, fell, mean_speed, speed_cmd, stance_knee_deg, cadence):
     """Elementwise: the run walks like the paper's grid asks: no fall, mean speed over the last
     5 s within 10 % of the command, mean stance-knee flexion <= 10 deg, cadence <= 2.5 steps/s."""
-    err = xp.abs(mean_speed - speed_cmd) / xp.maximum(speed_cmd, 1e-6)
+    err = speed_error(xp, mean_speed, speed_cmd)
     return (~fell) & (err <= SPEED_TOL) & (stance_knee_deg <= KNEE_MAX_DEG) & (
         cadence <= CADENCE_MAX)
 
@@ -199,6 +206,7 @@ def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backen
         "fall_time_s": float(s["fall_time_s"]) if s["fell"] else None,
         "steps": int(s["steps"]),
         "mean_speed": float(s["mean_speed"]),
+        "speed_error": float(speed_error(np, s["mean_speed"], np.asarray(scenario.speed))),
         "steps_to_speed": None if s["steps_to_speed"] < 0 else int(s["steps_to_speed"]),
         "push": push,
         "cost_of_transport": float(s["cost_of_transport"]),

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mjx_walk import metrics  # noqa: E402
 from mjx_walk.policy_io import atomic_write_bytes  # noqa: E402
 
 
@@ -97,7 +98,8 @@ def snapshots(trace, body_ids: dict, path: str | Path, n_frames: int = 10,
 PANELS = {  # name: (per-run value, colour map, range); the worst live run of each cell
     "runs accepted (%)": (None, "RdYlGn", 0, 100),
     "worst |mean speed - command| (%)": (
-        lambda c: 100 * abs(c["mean_speed"] - c["speed_cmd"]) / c["speed_cmd"], "RdYlGn_r", 0, 30),
+        lambda c: 100 * metrics.speed_error(np, c["mean_speed"], c["speed_cmd"]), "RdYlGn_r", 0,
+        30),
     "worst stance knee (deg)": (lambda c: c["mean_stance_knee_deg"], "RdYlGn_r", 0, 20),
     "worst cadence (steps/s)": (lambda c: c.get("cadence_steps_per_s", np.nan), "RdYlGn_r",
                                 1.0, 3.5),

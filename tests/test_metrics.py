@@ -134,3 +134,13 @@ def test_fitness_terms_on_synthetic_metrics():
     assert float(fell["survival"][0]) == 0.25 and float(fell["speed_ok"][0]) == 0.0
     total, means = F.aggregate(base, F.DEFAULT_WEIGHTS)
     assert set(means) == set(F.DEFAULT_WEIGHTS)
+
+
+def test_speed_error_is_the_acceptance_bound():
+    # one definition: relative to the command; acceptance's 10 % band is on the same number
+    assert metrics.speed_error(np, 0.5, 0.4) == pytest.approx(0.25)
+    assert metrics.speed_error(np, 0.3, 0.4) == pytest.approx(0.25)
+    base = dict(fell=False, speed_cmd=1.0, mean_stance_knee_deg=5.0, cadence_steps_per_s=2.0)
+    assert metrics.acceptance(dict(base, mean_speed=0.905))
+    assert not metrics.acceptance(dict(base, mean_speed=0.895))
+    assert not metrics.acceptance(dict(base, mean_speed=1.105))

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from mjx_walk.arrays import namespace
-from mjx_walk.metrics import accepted
+from mjx_walk.metrics import accepted, speed_error
 
 KNEE_OK_DEG = 8.0  # stance-knee flexion free of cost (the acceptance bound is 10 deg)
 CADENCE_OK = 2.3  # steps/s free of cost (the acceptance bound is 2.5)
@@ -40,7 +40,7 @@ def _survival(s, cmd, duration, xp):
 
 
 def _speed_err(s, cmd, xp):
-    return xp.abs(s["mean_speed"] - cmd) / xp.maximum(cmd, 0.1)
+    return speed_error(xp, s["mean_speed"], cmd)
 
 
 def _speed(s, cmd, duration, xp):
