@@ -51,6 +51,54 @@ def _push(text: str | None):
     return (f, d, s)
 
 
+def _variation_spec(name: str, text, lo: float, hi: float):
+    """``F`` or ``LO:HI`` (a per-run uniform draw, grid only) -> (lo, hi), checked."""
+    if text is None:
+        return None
+    parts = str(text).split(":")
+    try:
+        vals = [float(v) for v in parts]
+    except ValueError:
+        raise UsageError(f"--{name} must be a number or LO:HI, got {text!r}") from None
+    if len(vals) not in (1, 2):
+        raise UsageError(f"--{name} must be a number or LO:HI, got {text!r}")
+    for v in vals:
+        _finite(name, v, lo, hi)
+    if len(vals) == 2 and vals[1] < vals[0]:
+        raise UsageError(f"--{name} {text!r}: LO must be <= HI")
+    return (vals[0], vals[-1])
+
+
+def _variation_args(a, *, ranges: bool = False) -> dict:
+    """The model and sensing variation flags as ``(lo, hi)`` per name (lo == hi: one value)."""
+    from mjx_walk import variation as V
+
+    specs = {}
+    for name, key, rng in (("mass-scale", "mass_scale", V.MASS_SCALE_RANGE),
+                           ("friction", "friction", V.FRICTION_RANGE),
+                           ("delay-ms", "delay_ms", V.DELAY_MS_RANGE),
+                           ("obs-noise", "obs_noise", V.OBS_NOISE_RANGE)):
+        sp = _variation_spec(name, getattr(a, key, None), *rng)
+        if sp is None:
+            continue
+        if sp[0] != sp[1] and not ranges:
+            raise UsageError(f"--{name} takes one value here, got a range")
+        specs[key] = sp
+    return specs
+
+
+def _variation_draw(specs: dict, rng) -> dict:
+    """One run's variation values: the value, or a uniform draw from LO:HI."""
+    return {k: (lo if lo == hi else float(rng.uniform(lo, hi))) for k, (lo, hi) in specs.items()}
+
+
+def _varies(cells) -> bool:
+    from mjx_walk import variation as V
+
+    return any(not V.is_nominal(float(c.mass_scale), float(c.friction), int(c.delay_steps),
+                                float(c.obs_noise)) for c in cells)
+
+
 def _scenario_args(a):
     from mjx_walk import scenario
 
@@ -59,7 +107,8 @@ def _scenario_args(a):
     _finite("duration", a.duration, 0.01, 3600.0)
     if a.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {a.seed}")
-    return scenario.make(a.speed, a.slope, _push(a.push), a.start, a.seed)
+    var = _variation_draw(_variation_args(a), None)
+    return scenario.make(a.speed, a.slope, _push(a.push), a.start, a.seed, **var)
 
 
 def _load(path: str):
@@ -163,7 +212,7 @@ def _replay(a) -> dict:
         from mjx_walk import rollout
 
         t0 = time.perf_counter()
-        summary, acc, logs = rollout.replay(params, scn, a.duration)
+        summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]))
         result = metrics.to_json(summary, acc, scn, duration=a.duration, backend="mjx",
                                  controller=a.controller, policy=str(a.policy),
                                  wall_s=time.perf_counter() - t0)
@@ -279,17 +328,23 @@ def cmd_grid(a) -> int:
         _finite("slopes", float(s), *scenario.SLOPE_RANGE_DEG)
     _finite("duration", a.duration, 0.01, 3600.0)
     push = _push(a.push)
+    var = _variation_args(a, ranges=True)
     params, meta, kind = _load(a.policy)
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
-    cells = [scenario.make(float(v), float(s), push, st, k) for v in speeds for s in slopes
-             for st in starts for k in range(a.seeds)]
+    combos = [(float(v), float(s), st, k) for v in speeds for s in slopes for st in starts
+              for k in range(a.seeds)]
+    # Ranged variations: one uniform draw per run, reproducible from the run's index.
+    rng = np.random.default_rng(20261214)
+    cells = [scenario.make(v, s, push, st, k, **_variation_draw(var, rng))
+             for v, s, st, k in combos]
     t0 = time.perf_counter()
     if a.backend == "mjx":
         from mjx_walk import metrics, rollout
 
         batch = scenario.stack(cells)
-        res = rollout.evaluate({k: v[None] for k, v in params.items()}, batch, a.duration)
+        res = rollout.evaluate({k: v[None] for k, v in params.items()}, batch, a.duration,
+                               vary=_varies(cells))
         wall = time.perf_counter() - t0
         results = []
         for i, c in enumerate(cells):
@@ -332,6 +387,71 @@ def cmd_grid(a) -> int:
         from mjx_walk import plots
 
         plots.grid_heatmap(results, outs["plot"])
+    return 0
+
+
+# ---- basin ---------------------------------------------------------------------------------------
+def cmd_basin(a) -> int:
+    from mjx_walk import basin, scenario
+
+    _finite("speed", a.speed, *scenario.SPEED_RANGE)
+    if a.speed <= 0:
+        raise UsageError("--speed must be > 0 m/s for a basin (it pushes a walking robot)")
+    _finite("slope", a.slope, *scenario.SLOPE_RANGE_DEG)
+    _finite("push-duration", a.push_duration, 0.01, 1.0)
+    _finite("after", a.after, 0.0, 3600.0)
+    _finite("duration", a.duration, 0.01, 3600.0)
+    if a.duration <= a.after + 1.0:
+        raise UsageError(f"--duration ({a.duration} s) must exceed --after ({a.after} s) by more "
+                         f"than 1 s (the push and the recovery happen after it)")
+    try:
+        imps = scenario.parse_range(a.impulses)
+        phases = scenario.parse_range(a.phases)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if imps.size == 0 or phases.size == 0:
+        raise UsageError("--impulses and --phases must not be empty")
+    for j in imps:
+        _finite("impulses", float(j), -scenario.MAX_PUSH_N * a.push_duration,
+                scenario.MAX_PUSH_N * a.push_duration)
+    for ph in phases:
+        if not 0.0 <= float(ph) < 1.0:
+            raise UsageError(f"--phases must lie in [0, 1), got {float(ph)}")
+    var = _variation_draw(_variation_args(a), None)
+    params, meta, kind = _load(a.policy)
+    outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
+    spec = basin.BasinSpec(speed=a.speed, slope_deg=a.slope, impulses=tuple(float(j) for j in imps),
+                           phases=tuple(float(p) for p in phases),
+                           push_duration=a.push_duration, after=a.after, duration=a.duration)
+    try:
+        r = basin.measure(params, spec, backend=a.backend, policy=str(a.policy), variation=var,
+                          workers=a.workers)
+    except basin.NoReferenceStep as e:
+        raise UsageError(str(e)) from None
+    imps_l = sorted({c["impulse_ns"] for c in r["cells"]})
+    ph_l = sorted({c["phase"] for c in r["cells"]})
+    by = {(c["impulse_ns"], c["phase"]): c for c in r["cells"]}
+    print("impulse N s \\ phase " + " ".join(f"{p:>4g}" for p in ph_l))
+    for j in reversed(imps_l):
+        row = []
+        for p in ph_l:
+            c = by[(j, p)]
+            row.append(("ok" if c["survived"] else "X") + ("" if c["ip_viable"] else "'"))
+        print(f"{j:20g} " + " ".join(f"{x:>4}" for x in row))
+    sm = r["summary"]
+    print(f"ok = survived, X = fell, ' = the IP model predicts a fall. Forward: "
+          f"{sm['forward_max_best_phase_ns']:g} N s at the best phase, "
+          f"{sm['forward_min_over_phases_ns']:g} N s at every phase; backward: "
+          f"{sm['backward_max_best_phase_ns']:g} / {sm['backward_min_over_phases_ns']:g} N s "
+          f"({a.backend}, {r['wall_s']:.1f} s wall)")
+    from mjx_walk.policy_io import atomic_write_text
+
+    if outs["json"]:
+        atomic_write_text(outs["json"], json.dumps(r, indent=1))
+    if outs["plot"]:
+        from mjx_walk import plots_basin
+
+        plots_basin.basin_heatmap(r, outs["plot"])
     return 0
 
 
@@ -459,6 +579,17 @@ def _scenario_flags(p):
     p.add_argument("--seed", type=int, default=0)
 
 
+def _variation_flags(p, ranges: bool = False):
+    r = " (or LO:HI: a uniform draw per run)" if ranges else ""
+    p.add_argument("--mass-scale", dest="mass_scale", default=None,
+                   help=f"every body's mass and inertia times F, 0.5..2{r}")
+    p.add_argument("--friction", default=None, help=f"foot-floor friction, 0.1..2{r}")
+    p.add_argument("--delay-ms", dest="delay_ms", default=None,
+                   help=f"actuation delay, ms, 0..50 (whole 4 ms control periods){r}")
+    p.add_argument("--obs-noise", dest="obs_noise", default=None,
+                   help=f"joint-angle noise std, rad (rates 10x, rad/s), 0..0.1{r}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="mjx-walk", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -468,6 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=("descriptive", "lipm"), default="descriptive")
     p.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
     _scenario_flags(p)
+    _variation_flags(p)
     p.add_argument("--json", default=None, help="write the result object here")
     p.add_argument("--plot", default=None, help="speed and footholds figure (.png)")
     p.add_argument("--snapshots", default=None, help="stick-figure strip of one gait cycle (.png)")
@@ -498,7 +630,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=0)
     p.add_argument("--json", default=None)
     p.add_argument("--plot", default=None)
+    _variation_flags(p, ranges=True)
     p.set_defaults(fn=cmd_grid)
+
+    p = sub.add_parser("basin", help="push-recovery basin: impulse x phase at one command")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY))
+    p.add_argument("--speed", type=float, default=0.65, help="commanded speed, m/s")
+    p.add_argument("--slope", type=float, default=0.0, help="ground slope, deg (+ uphill)")
+    p.add_argument("--impulses", default="-60:60:5", help="N s on the torso, START:STOP:STEP")
+    p.add_argument("--phases", default="0:0.9:0.1",
+                   help="push start as a fraction of the step after a touchdown")
+    p.add_argument("--push-duration", dest="push_duration", type=float, default=0.1, help="s")
+    p.add_argument("--after", type=float, default=4.0,
+                   help="s: push in the step that starts at the first touchdown after this")
+    p.add_argument("--duration", type=float, default=12.0, help="s per episode")
+    p.add_argument("--backend", choices=("mjx", "cpu"), default="mjx")
+    p.add_argument("--workers", type=int, default=0, help="CPU processes (default: one a core)")
+    p.add_argument("--json", default=None)
+    p.add_argument("--plot", default=None)
+    _variation_flags(p)
+    p.set_defaults(fn=cmd_basin)
 
     for name, fn, hlp in (("train-es", cmd_train_es, "tune the policy by ES over a grid"),
                           ("train-ip", cmd_train_ip, "learn the IP foot-placement policy")):
@@ -548,7 +699,8 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     while i < len(argv):
         tok = argv[i]
         nxt = argv[i + 1] if i + 1 < len(argv) else ""
-        if (tok in ("--slopes", "--speeds", "--push", "--slope", "--speed") and nxt[:1] == "-"
+        if (tok in ("--slopes", "--speeds", "--push", "--slope", "--speed", "--impulses")
+                and nxt[:1] == "-"
                 and nxt[1:2].isdigit()):
             out.append(f"{tok}={nxt}")
             i += 2

@@ -9,7 +9,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from mjx_walk import episode, metrics
+from mjx_walk import episode, metrics, variation
 from mjx_walk import model as robot
 from mjx_walk.scenario import Scenario
 
@@ -26,7 +26,8 @@ class Trace(NamedTuple):
     xpos: np.ndarray  # (T, nbody, 3) body origins
     geom: np.ndarray  # (T, 4, 3) heel/toe sphere centres
     stance: np.ndarray
-    ctrl: np.ndarray
+    ctrl: np.ndarray  # (T, 6) commanded torques
+    applied: np.ndarray | None = None  # (T, 6) torques that acted (the delayed command)
 
 
 class Descriptive:
@@ -45,8 +46,8 @@ class Descriptive:
         self.pc = episode.policy_at(np, self.p, scn)  # the command is fixed for the episode
         return episode.start(np, self.pc, mc, d, scn, duration)
 
-    def act(self, mc, cs, d, scn, dt):
-        return episode.act(np, self.pc, mc, cs, d, scn, dt)
+    def act(self, mc, cs, d, scn, dt, noise_step=None):
+        return episode.act(np, self.pc, mc, cs, d, scn, dt, noise_step=noise_step)
 
 
 class Runner:
@@ -57,15 +58,24 @@ class Runner:
         self.m = robot.load_model(spec)
         self.d = mujoco.MjData(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
+        self.var = variation.CpuModelVariation(self.m)
 
     def run(self, agent, scn: Scenario, duration: float, *, trace: bool = False,
             render_fn=None):
         """Play ``scn`` for ``duration`` seconds with ``agent`` (a parameter dict means the
-        descriptive controller). Returns (summary dict, Acc, Trace | None)."""
+        descriptive controller). Returns (summary dict, Acc, Trace | None).
+
+        The scenario's variations (:mod:`mjx_walk.variation`) apply as in the MJX rollout:
+        mass scale and friction written into the model (undone by the next run), actuation
+        delay through the same torque history, observation noise from the same hash."""
         m, d, mc = self.m, self.d, self.mc
         if isinstance(agent, dict):
             agent = Descriptive(agent)
         scn = Scenario(*[np.asarray(x) for x in scn])
+        self.var.apply(scn.mass_scale, scn.friction)
+        k_delay = int(scn.delay_steps)
+        noisy = float(scn.obs_noise) != 0.0
+        hist = variation.init_history(np) if k_delay else None
         mujoco.mj_resetData(m, d)
         d.qpos[:], d.qvel[:] = episode.initial_state(scn, self.spec)
         mujoco.mj_forward(m, d)
@@ -75,20 +85,27 @@ class Runner:
         rec = [] if trace else None
         t0 = time.perf_counter()
         for i in range(n):
-            obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt)
-            d.ctrl[:] = ctrl
+            if noisy:
+                obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt, noise_step=i)
+            else:
+                obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt)
+            if hist is not None:
+                hist, applied = variation.delay(np, hist, np.asarray(ctrl, float), k_delay)
+                d.ctrl[:] = applied
+            else:
+                d.ctrl[:] = ctrl
             d.xfrc_applied[:] = episode.external_forces(np, mc, scn, i * dt)
             for _ in range(episode.CTRL_SUBSTEPS):
                 mujoco.mj_step(m, d)
             finite = bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
-            acc = episode.record(np, acc, obs, ctrl, info, scn, (i + 1) * dt, dt,
+            acc = episode.record(np, acc, obs, d.ctrl.copy(), info, scn, (i + 1) * dt, dt,
                                  d.qvel[ACT_QVEL], diverged=not finite)
             if rec is not None:
                 from mjx_walk.descriptors import forward_speed
                 v_fw = float(forward_speed(np, obs, scn.slope))
                 rec.append(((i + 1) * dt, obs.com.copy(), float(obs.pitch), v_fw,
                             d.xpos.copy(), d.geom_xpos[mc.foot_geom_ids.reshape(-1)].copy(),
-                            int(cs.stance), ctrl.copy()))
+                            int(cs.stance), np.array(ctrl, float), d.ctrl.copy()))
                 if render_fn is not None:
                     render_fn(m, d, i)
             if bool(acc.fell):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjx_walk import controller, descriptors, metrics, params
+from mjx_walk import controller, descriptors, metrics, params, variation
 from mjx_walk import model as robot
 from mjx_walk.scenario import Scenario, extra_gravity_force
 
@@ -53,9 +53,10 @@ def external_forces(xp, mc: robot.ModelConsts, scn: Scenario, t):
     """(nbody, 6) ``xfrc_applied``: slope gravity on every body plus the push on the torso.
 
     The push is horizontal (perpendicular to gravity), forward positive, active in
-    ``[push_start, push_start + push_duration)``.
+    ``[push_start, push_start + push_duration)``. The slope force follows the scenario's
+    ``mass_scale`` (the bodies it acts on are that much heavier).
     """
-    f = extra_gravity_force(xp, xp.asarray(mc.body_mass), scn.slope)
+    f = extra_gravity_force(xp, xp.asarray(mc.body_mass) * scn.mass_scale, scn.slope)
     on = (t >= scn.push_start) & (t < scn.push_start + scn.push_duration)
     fp = xp.where(on, scn.push_force, 0.0)
     push = xp.stack([fp * xp.cos(scn.slope), 0.0 * fp, -fp * xp.sin(scn.slope)])
@@ -80,11 +81,16 @@ def start(xp, p: dict, mc: robot.ModelConsts, d, scn: Scenario, duration: float)
     return cs, acc
 
 
-def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float):
+def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float, *,
+        noise_step=None):
     """Observe and run the controller (``p`` from :func:`policy_at`): (obs, ctrl, cs_next,
-    info)."""
+    info). ``noise_step`` (the control-step index, int): the controller sees the joint angles
+    and rates with the scenario's ``obs_noise`` (:func:`mjx_walk.variation.noisy`); the returned
+    ``obs`` is always the true state (for the metrics and the fall check)."""
     obs = descriptors.observe(xp, mc, d)
-    ctrl, cs, info = controller.step(xp, p, cs, obs, scn.speed, scn.slope, dt, mc.total_mass)
+    seen = obs if noise_step is None else variation.noisy(xp, obs, scn.obs_noise, scn.seed,
+                                                          noise_step)
+    ctrl, cs, info = controller.step(xp, p, cs, seen, scn.speed, scn.slope, dt, mc.total_mass)
     return obs, ctrl, cs, info
 
 
@@ -104,4 +110,5 @@ def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, q
 
 def summarize(xp, acc, scn: Scenario, mc: robot.ModelConsts) -> dict:
     return metrics.summarize(xp, acc, speed_cmd=scn.speed, push_start=scn.push_start,
-                             push_force=scn.push_force, total_mass=mc.total_mass)
+                             push_force=scn.push_force,
+                             total_mass=mc.total_mass * scn.mass_scale)

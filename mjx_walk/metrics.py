@@ -219,6 +219,9 @@ def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backen
         "sim_s": float(s["sim_s"]),
         "wall_s": float(wall_s),
     }
+    from mjx_walk import variation  # the run's model and sensing variations
+
+    out.update(variation.record(scenario))
     if lists and acc is not None:
         n = int(np.asarray(acc.n_td))
         v, _ = step_speeds(np, Acc(*[np.asarray(a) for a in acc]))

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from mjx_walk import episode
+from mjx_walk import episode, variation
 from mjx_walk import model as robot
 from mjx_walk.scenario import Scenario
 
@@ -57,7 +57,7 @@ def _freeze(pred, d_old, d_new):
 
 
 def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data, scn: Scenario,
-                 t, dt: float):
+                 t, dt: float, *, hist=None, step=None):
     """One control period of ONE environment: observe, run the controller, apply slope gravity
     and the push, integrate ``episode.CTRL_SUBSTEPS`` physics steps. The rollout's scan and the
     Playground-style environment both call this (one source for the closed loop).
@@ -65,43 +65,68 @@ def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data,
     ``p``: parameter values at the command (:func:`mjx_walk.episode.policy_at`); ``t``: time at
     the start of the period, s. Returns (obs, ctrl, cs_next, info, d_next, finite) where
     ``finite`` is false if the physics produced a non-finite state.
+
+    Variations (:mod:`mjx_walk.variation`; ``mx`` already carries the scenario's mass scale and
+    friction, :func:`mjx_walk.variation.vary_mjx`): ``step`` (control-step index) turns on the
+    scenario's observation noise; ``hist`` ((MAX_DELAY_STEPS + 1, 6) torque history,
+    :func:`mjx_walk.variation.init_history`) turns on its actuation delay, and then the result
+    has a 7th element, the next history. ``ctrl`` is the command; ``d_next.ctrl`` what acted.
     """
-    obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt)
-    d2 = d.replace(ctrl=ctrl, xfrc_applied=episode.external_forces(jnp, mc, scn, t))
+    obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt, noise_step=step)
+    applied = ctrl
+    if hist is not None:
+        hist, applied = variation.delay(jnp, hist, ctrl, scn.delay_steps)
+    d2 = d.replace(ctrl=applied, xfrc_applied=episode.external_forces(jnp, mc, scn, t))
     for _ in range(episode.CTRL_SUBSTEPS):
         d2 = mjx.step(mx, d2)
     finite = jnp.isfinite(d2.qpos).all() & jnp.isfinite(d2.qvel).all()
+    if hist is not None:
+        return obs, ctrl, cs2, info, d2, finite, hist
     return obs, ctrl, cs2, info, d2, finite
 
 
-def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
+def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = False
+               ) -> Callable:
     """``f(params, scn, qpos0, qvel0) -> (summary, acc[, log])`` for ONE environment (vmap it).
 
     ``log_every > 0`` also returns the CoM x and forward speed every ``log_every`` control steps.
+    ``vary=True`` applies the scenario's model and sensing variations (mass scale, friction,
+    delay, observation noise: :mod:`mjx_walk.variation`), each environment its own; with the
+    default False they are ignored (mass scale still scales the slope force) and the compiled
+    rollout is today's.
     """
     mx, mc = sim.mx, sim.mc
     dt = float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS
     n = int(round(duration / dt))
 
     def run(p, scn, qpos0, qvel0):
-        d = mjx.make_data(mx).replace(qpos=qpos0, qvel=qvel0)
-        d = mjx.forward(mx, d)
+        mxv = variation.vary_mjx(mx, scn.mass_scale, scn.friction) if vary else mx
+        d = mjx.make_data(mxv).replace(qpos=qpos0, qvel=qvel0)
+        d = mjx.forward(mxv, d)
         p = episode.policy_at(jnp, p, scn)  # tables -> values, once per episode
         cs, acc = episode.start(jnp, p, mc, d, scn, duration)
+        hist0 = variation.init_history(jnp, d.ctrl) if vary else None
 
         def body(carry, i):
-            d, cs, acc = carry
+            d, cs, acc, hist = carry
             t_now = i * dt
-            obs, ctrl, cs2, info, d2, finite = control_step(mx, mc, p, cs, d, scn, t_now, dt)
+            if vary:
+                obs, ctrl, cs2, info, d2, finite, hist2 = control_step(
+                    mxv, mc, p, cs, d, scn, t_now, dt, hist=hist, step=i)
+                ctrl = d2.ctrl  # what acted (delayed), for the work and torque metrics
+                hist2 = _select(acc.fell, hist, hist2)
+            else:
+                obs, ctrl, cs2, info, d2, finite = control_step(mx, mc, p, cs, d, scn, t_now, dt)
+                hist2 = hist
             acc2 = episode.record(jnp, acc, obs, ctrl, info, scn, t_now + dt, dt,
                                   d2.qvel[3:9], diverged=~finite)
             keep = acc2.fell
             d_next = _freeze(keep, d, d2)
             cs_next = _select(keep, cs, cs2)
             out = (obs.com[0], obs.com_vel[0]) if log_every else None
-            return (d_next, cs_next, acc2), out
+            return (d_next, cs_next, acc2, hist2), out
 
-        (d, cs, acc), logs = jax.lax.scan(body, (d, cs, acc), jnp.arange(n))
+        (d, cs, acc, _), logs = jax.lax.scan(body, (d, cs, acc, hist0), jnp.arange(n))
         summary = episode.summarize(jnp, acc, scn, mc)
         if log_every:
             return summary, acc, jax.tree_util.tree_map(lambda x: x[::log_every], logs)
@@ -111,15 +136,16 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0) -> Callable:
 
 
 def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
-                       jit: bool = True) -> Callable:
+                       jit: bool = True, vary: bool = False) -> Callable:
     """``f(params_P, scn_S, qpos_S, qvel_S) -> summary`` with (P, S) leading axes (jitted).
 
     ``params_P``: parameter dict whose arrays have a leading population axis P;
     ``scn_S`` (:class:`Scenario` of arrays) and initial states have a leading scenario axis S.
     ``regions=True``: one more leading axis R on everything, (R, P) params and (R, S) scenarios:
     the candidates of region r run on region r's scenarios only -> (R, P, S) metrics.
+    ``vary=True``: each scenario's model and sensing variations apply (:func:`episode_fn`).
     """
-    f = episode_fn(sim, duration)
+    f = episode_fn(sim, duration, vary=vary)
     over_scn = jax.vmap(lambda p, s, q, v: f(p, s, q, v)[0], in_axes=(None, 0, 0, 0))
     fn = jax.vmap(over_scn, in_axes=(0, None, None, None))
     if regions:
@@ -128,16 +154,17 @@ def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
 
 
 @functools.lru_cache(maxsize=4)
-def _cached(duration: float):
+def _cached(duration: float, vary: bool = False):
     sim = Sim()
-    return sim, make_batch_rollout(sim, duration)
+    return sim, make_batch_rollout(sim, duration, vary=vary)
 
 
 def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None = None,
-             fn: Callable | None = None) -> dict:
-    """Evaluate a population of parameter sets on a scenario batch; numpy (P, S) metrics."""
+             fn: Callable | None = None, vary: bool = False) -> dict:
+    """Evaluate a population of parameter sets on a scenario batch; numpy (P, S) metrics.
+    ``vary=True`` applies the scenarios' model and sensing variations."""
     if sim is None or fn is None:
-        sim, fn = _cached(float(duration))
+        sim, fn = _cached(float(duration), bool(vary))
     q, v = sim.initial_states(scn)
     scn_j = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])
     p_j = {k: jnp.asarray(np.asarray(a), dtype=jnp.float32) for k, a in params_P.items()}
@@ -146,9 +173,9 @@ def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None 
 
 
 @functools.lru_cache(maxsize=4)
-def _replay_fn(duration: float, log_every: int):
+def _replay_fn(duration: float, log_every: int, vary: bool = False):
     sim = Sim()
-    return sim, jax.jit(episode_fn(sim, duration, log_every=log_every))
+    return sim, jax.jit(episode_fn(sim, duration, log_every=log_every, vary=vary))
 
 
 class _Logs:
@@ -158,9 +185,11 @@ class _Logs:
         self.t, self.com, self.v_fw = t, com_x, v
 
 
-def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5):
-    """One scenario through MJX: (summary, acc, logs) as numpy."""
-    sim, fn = _replay_fn(float(duration), log_every)
+def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5, *,
+           vary: bool = False):
+    """One scenario through MJX: (summary, acc, logs) as numpy (``vary``: apply its model and
+    sensing variations)."""
+    sim, fn = _replay_fn(float(duration), log_every, bool(vary))
     q, v = sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
     p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
     s = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mjx_walk import variation
 from mjx_walk.model import RobotSpec
 
 G = RobotSpec().gravity
@@ -31,6 +32,11 @@ class Scenario(NamedTuple):
     push_duration: np.ndarray  # s
     walking: np.ndarray  # bool: start walking at the commanded speed (else from rest)
     seed: np.ndarray  # int: initial-state noise
+    # Model and sensing variations (:mod:`mjx_walk.variation`); the defaults change nothing.
+    mass_scale: np.ndarray = 1.0  # every body's mass and inertia times this
+    friction: np.ndarray = RobotSpec().friction  # foot-floor sliding friction coefficient
+    delay_steps: np.ndarray = 0  # int: actuation delay in control periods (4 ms each)
+    obs_noise: np.ndarray = 0.0  # std of the joint-angle noise, rad (rates: 10x, rad/s)
 
 
 def make(
@@ -39,8 +45,15 @@ def make(
     push: tuple[float, float, float] | None = None,
     start: str = "rest",
     seed: int = 0,
+    *,
+    mass_scale: float = 1.0,
+    friction: float | None = None,
+    delay_ms: float = 0.0,
+    obs_noise: float = 0.0,
 ) -> Scenario:
-    """A single scenario from user units (push = (force N, duration s, start s))."""
+    """A single scenario from user units (push = (force N, duration s, start s); variations as
+    in :mod:`mjx_walk.variation`: ``friction`` None = the model's, ``delay_ms`` rounded to whole
+    4 ms control periods, ``obs_noise`` in rad)."""
     f, dur, t0 = push if push is not None else (0.0, 0.0, 0.0)
     return Scenario(
         speed=np.float64(speed),
@@ -50,6 +63,10 @@ def make(
         push_duration=np.float64(dur),
         walking=np.bool_(start == "walking"),
         seed=np.int64(seed),
+        mass_scale=np.float64(mass_scale),
+        friction=np.float64(RobotSpec().friction if friction is None else friction),
+        delay_steps=np.int64(variation.delay_steps(delay_ms)),
+        obs_noise=np.float64(obs_noise),
     )
 
 

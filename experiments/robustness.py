@@ -1,0 +1,288 @@
+"""Robustness beyond the paper (issue 13), measured in plain MuJoCo on the CPU:
+
+1. push-recovery basins (impulse x push phase) at three speeds, with the IP model's prediction;
+2. the speed x slope grid under model and sensing variations, each alone at the ends of its
+   range and all drawn at random per run (mass x0.85-1.15, friction 0.5-1.2, 8 ms actuation
+   delay, 0.02 rad observation noise);
+3. 60 s walks on every grid cell;
+4. step-up / step-down terrain (when :mod:`mjx_walk.terrain` exists).
+
+    python experiments/robustness.py [--policy checkpoints/default.npz] [--out experiments/results]
+        [--only basins,variations,long,terrain] [--reuse] [--workers 2]
+
+Each section is saved as soon as it finishes under ``OUT/robustness_parts/`` (``--reuse`` keeps
+the saved ones), then ``OUT/robustness.json`` ({machine, policy, sections...}), ``robustness.md``
+and figures ``robustness_basins.png``, ``robustness_variations.png``, ``robustness_long.png``
+are (re)written from all saved parts. Every grid section calls ``mjx-walk grid --backend cpu``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjx_walk.metrics import acceptance
+from mjx_walk.policy_io import atomic_write_text
+
+ROOT = Path(__file__).resolve().parent.parent
+SPEEDS = "0.2:2.0:0.2"
+SLOPES = "-10:10:5"
+BASIN_SPEEDS = (0.4, 0.65, 1.2)
+# One factor at a time at the ends of the issue's ranges, then all of them at once.
+VARIATIONS = {
+    "nominal": [],
+    "mass x0.85": ["--mass-scale", "0.85"],
+    "mass x1.15": ["--mass-scale", "1.15"],
+    "friction 0.5": ["--friction", "0.5"],
+    "friction 1.2": ["--friction", "1.2"],
+    "delay 4 ms": ["--delay-ms", "4"],
+    "delay 8 ms": ["--delay-ms", "8"],
+    "obs noise 0.02": ["--obs-noise", "0.02"],
+    "all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)": [
+        "--mass-scale", "0.85:1.15", "--friction", "0.5:1.2", "--delay-ms", "8",
+        "--obs-noise", "0.02"],
+    "all but delay (mass 0.85-1.15, friction 0.5-1.2, noise 0.02)": [
+        "--mass-scale", "0.85:1.15", "--friction", "0.5:1.2", "--obs-noise", "0.02"],
+}
+VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
+LONG_DURATION = 60.0
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for ln in Path("/proc/cpuinfo").read_text().splitlines():
+            if ln.startswith("model name"):
+                cpu = ln.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, no GPU (plain MuJoCo {mujoco_version()})"
+
+
+def mujoco_version() -> str:
+    import mujoco
+
+    return mujoco.__version__
+
+
+def run_grid(policy: str, extra: list[str], duration: float, workers: int) -> tuple[list, float]:
+    """``mjx-walk grid --backend cpu`` on the full grid (walking start, seed 0): its runs."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "g.json"
+        cmd = [sys.executable, "-m", "mjx_walk.cli", "grid", "--policy", policy, "--backend",
+               "cpu", "--speeds", SPEEDS, "--slopes", SLOPES, "--duration", str(duration),
+               "--start", "walking", "--workers", str(workers), "--json", str(out), *extra]
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode:
+            raise SystemExit(p.stderr[-2000:])
+        print("   ", p.stdout.strip().splitlines()[-1], flush=True)
+        return json.loads(out.read_text()), time.perf_counter() - t0
+
+
+def _success(runs: list[dict]) -> dict:
+    n = len(runs)
+    ok = sum(acceptance(r) for r in runs)
+    alive = sum(not r["fell"] for r in runs)
+    return {"runs": n, "accepted": ok, "accepted_pct": 100.0 * ok / n, "no_fall": alive,
+            "no_fall_pct": 100.0 * alive / n}
+
+
+# ---- sections ----------------------------------------------------------------------------------
+def section_basins(policy: str, workers: int) -> dict:
+    from mjx_walk import basin
+    from mjx_walk.policy_io import load_policy
+
+    params = load_policy(policy)[0]
+    out = []
+    for v in BASIN_SPEEDS:
+        step = 5.0 if v == 0.65 else 10.0
+        spec = basin.BasinSpec(speed=v, impulses=tuple(np.round(np.arange(-60, 60.001, step), 6)))
+        r = basin.measure(params, spec, backend="cpu", policy=policy, workers=workers)
+        s = r["summary"]
+        print(f"    basin {v} m/s: forward {s['forward_max_best_phase_ns']} N s at the best phase, "
+              f"{s['forward_min_over_phases_ns']} at every phase; backward "
+              f"{s['backward_min_over_phases_ns']} at every phase ({r['wall_s']:.0f} s)",
+              flush=True)
+        out.append(r)
+    return {"basins": out}
+
+
+def section_variations(policy: str, workers: int) -> dict:
+    out = {}
+    for name, extra in VARIATIONS.items():
+        print(f"  variation {name}", flush=True)
+        runs, wall = run_grid(policy, extra, VARIATION_DURATION, workers)
+        out[name] = {"flags": extra, "duration_s": VARIATION_DURATION, "wall_s": wall,
+                     "success": _success(runs), "runs": runs}
+    return {"variations": out}
+
+
+def section_long(policy: str, workers: int) -> dict:
+    runs, wall = run_grid(policy, [], LONG_DURATION, workers)
+    return {"long": {"duration_s": LONG_DURATION, "wall_s": wall, "success": _success(runs),
+                     "runs": runs}}
+
+
+def section_terrain(policy: str, workers: int) -> dict:
+    """Step terrain: not measured until ``--terrain`` exists (:mod:`mjx_walk.terrain`)."""
+    return {"terrain": None}
+
+
+SECTIONS = {"basins": section_basins, "variations": section_variations, "long": section_long,
+            "terrain": section_terrain}
+
+
+# ---- report ------------------------------------------------------------------------------------
+def _cell_table(runs: list[dict]) -> list[str]:
+    speeds = sorted({r["speed_cmd"] for r in runs})
+    slopes = sorted({r["slope_deg"] for r in runs})
+    by = {(r["speed_cmd"], r["slope_deg"]): r for r in runs}
+    lines = ["| slope \\ speed | " + " | ".join(f"{v:g}" for v in speeds) + " |",
+             "|---" * (len(speeds) + 1) + "|"]
+    for s in reversed(slopes):
+        row = []
+        for v in speeds:
+            r = by.get((v, s))
+            row.append("" if r is None else ("ok" if acceptance(r) else
+                                             ("fell" if r["fell"] else f"{r['mean_speed']:.2f}")))
+        lines.append(f"| {s:g} | " + " | ".join(row) + " |")
+    return lines
+
+
+def write_report(out: Path, data: dict) -> None:
+    md = ["# Robustness of the shipped policy (issue 13)", "",
+          f"Policy `{data['policy']}`; machine: {data['machine']}. Regenerate with "
+          "`python experiments/robustness.py`. A run is *accepted* as on the paper's grid "
+          "(no fall, mean speed of the last 5 s within 10 % of the command, stance knee <= 10 "
+          "deg, cadence <= 2.5 steps/s).", ""]
+    if data.get("basins"):
+        md += ["## Push-recovery basins", "",
+               "Walking start, the push is a 0.1 s horizontal force on the torso in the step that "
+               "starts at the first touchdown after 4 s, at a phase of that step (the pushed runs "
+               "are the push-free run up to the push); survived = no fall in 12 s. "
+               "'Reach' at a phase = the largest impulse survived with every smaller impulse of "
+               "the same sign survived too. The IP prediction (`ip_viable`) is the "
+               "inverted-pendulum model of `mjx_walk.ip` with free step angle and push-off "
+               "within its action bounds (`mjx_walk.basin.ip_viable`).", "",
+               "| speed (m/s) | forward reach, best phase (N s) | forward reach, worst phase "
+               "| backward reach, best phase | backward reach, worst phase | cells survived "
+               "| IP viable | IP agrees | wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in data["basins"]:
+            s = r["summary"]
+            md.append(f"| {r['speed_cmd']:g} | {s['forward_max_best_phase_ns']:g} (phase "
+                      f"{s['best_phase_forward']:g}) | {s['forward_min_over_phases_ns']:g} | "
+                      f"{s['backward_max_best_phase_ns']:g} | {s['backward_min_over_phases_ns']:g}"
+                      f" | {100 * s['survived_fraction']:.0f} % | "
+                      f"{100 * s['ip_viable_fraction']:.0f} % | {100 * s['ip_agreement']:.0f} % | "
+                      f"{r['wall_s']:.0f} |")
+        md += ["", "Targets at 0.65 m/s (the paper's 2 m/s = 60 N s claim): 60 N s forward at "
+               "the best phase, >= 20 N s forward and backward at every phase.", "",
+               "![basins](robustness_basins.png)", ""]
+    if data.get("variations"):
+        md += ["## Model and sensing variations", "",
+               f"Full grid (speeds {SPEEDS} m/s x slopes {SLOPES} deg, walking start, seed 0, "
+               f"{VARIATION_DURATION:g} s). Ranges are drawn uniformly per run.", "",
+               "| variation | accepted | no fall | wall (s) |", "|---|---|---|---|"]
+        for name, v in data["variations"].items():
+            s = v["success"]
+            md.append(f"| {name} | {s['accepted']}/{s['runs']} ({s['accepted_pct']:.0f} %) | "
+                      f"{s['no_fall']}/{s['runs']} ({s['no_fall_pct']:.0f} %) | "
+                      f"{v['wall_s']:.0f} |")
+        md += ["", "Target: >= 95 % of cells under all four at once.", "",
+               "![variations](robustness_variations.png)", ""]
+    if data.get("long"):
+        L = data["long"]
+        s = L["success"]
+        md += ["## 60 s walks", "",
+               f"Every grid cell, walking start, {L['duration_s']:g} s: {s['accepted']}/"
+               f"{s['runs']} accepted, {s['no_fall']}/{s['runs']} without a fall "
+               f"({L['wall_s']:.0f} s wall). ok = accepted, fell, else the mean speed of the last "
+               "5 s (m/s):", "", *_cell_table(L["runs"]), "", "![60 s](robustness_long.png)", ""]
+    if data.get("terrain"):
+        md += ["## Step terrain", "", *data["terrain"].get("md", []), ""]
+    else:
+        md += ["## Step terrain", "", "Not measured: `--terrain` is not implemented yet.", ""]
+    atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
+
+
+def write_figures(out: Path, data: dict) -> None:
+    from mjx_walk import plots, plots_basin
+
+    if data.get("basins"):
+        plots_basin.basins_figure(data["basins"], out / "robustness_basins.png")
+    if data.get("long"):
+        plots.grid_heatmap(data["long"]["runs"], out / "robustness_long.png")
+    if data.get("variations"):
+        _variations_figure(data["variations"], out / "robustness_variations.png")
+
+
+def _variations_figure(var: dict, path: Path) -> None:
+    from mjx_walk.plots import _save, plt
+
+    names = list(var)
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.6 * len(names)), squeeze=False,
+                             layout="constrained")
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        runs = var[name]["runs"]
+        speeds = sorted({r["speed_cmd"] for r in runs})
+        slopes = sorted({r["slope_deg"] for r in runs})
+        val = np.zeros((len(slopes), len(speeds)))
+        for r in runs:
+            val[slopes.index(r["slope_deg"]), speeds.index(r["speed_cmd"])] = (
+                2 if acceptance(r) else (0 if r["fell"] else 1))
+        ax.imshow(val, origin="lower", aspect="auto", vmin=0, vmax=2, cmap="RdYlGn")
+        ax.set_xticks(range(len(speeds)), [f"{v:g}" for v in speeds], fontsize=7)
+        ax.set_yticks(range(len(slopes)), [f"{v:g}" for v in slopes], fontsize=7)
+        s = var[name]["success"]
+        ax.set_title(f"{name}: {s['accepted']}/{s['runs']} accepted (green), red fell, "
+                     "yellow walked off-speed", fontsize=8)
+    axes[-1, 0].set_xlabel("speed (m/s)")
+    _save(fig, path)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--policy", default=str(ROOT / "checkpoints" / "default.npz"))
+    ap.add_argument("--out", default=str(ROOT / "experiments" / "results"))
+    ap.add_argument("--only", default=",".join(SECTIONS))
+    ap.add_argument("--reuse", action="store_true", help="keep saved sections")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    a = ap.parse_args()
+    out = Path(a.out)
+    parts = out / "robustness_parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    policy = os.path.relpath(a.policy, ROOT) if Path(a.policy).is_absolute() else a.policy
+    for name in a.only.split(","):
+        f = parts / f"{name}.json"
+        if a.reuse and f.exists():
+            continue
+        print(f"section {name}", flush=True)
+        t0 = time.perf_counter()
+        res = SECTIONS[name](policy, a.workers)
+        res["section_wall_s"] = time.perf_counter() - t0
+        atomic_write_text(f, json.dumps(res, indent=1))
+    data = {"policy": policy, "machine": machine()}
+    for name in SECTIONS:
+        f = parts / f"{name}.json"
+        if f.exists():
+            data.update({k: v for k, v in json.loads(f.read_text()).items()
+                         if k != "section_wall_s"})
+    atomic_write_text(out / "robustness.json", json.dumps(data, indent=1))
+    write_figures(out, data)
+    write_report(out, data)
+    print(f"wrote {out}/robustness.json, robustness.md and figures")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,157 @@
+"""Model and sensing variations carried per environment: mass scale, friction, actuation delay,
+observation noise. Written once against an array namespace ``xp`` so that the MJX rollout and the
+plain-MuJoCo CPU runner apply exactly the same variation.
+
+The values live in the :class:`mjx_walk.scenario.Scenario` fields ``mass_scale``, ``friction``,
+``delay_steps`` and ``obs_noise`` (one value per environment of a batch, so one compiled rollout
+serves every combination):
+
+* ``mass_scale`` F: every body's mass and rotational inertia times F (the model's derived
+  ``body_subtreemass`` times F, the inverse weights ``body_invweight0`` / ``dof_invweight0`` that
+  scale the contact softness divided by F; joint armature is a motor property and is kept).
+  The controller is NOT told: it keeps the nominal 30 kg in its IP and ankle-torque laws.
+* ``friction`` mu: the sliding friction of every geom (MuJoCo takes the larger of the two geoms
+  of a contact, so this is the foot-floor friction).
+* ``delay_steps`` k: the torque applied in control period i is the one commanded in period i - k
+  (zero torque before the first command); one control period is 4 ms, so ``--delay-ms`` is
+  rounded to the nearest multiple of it (:func:`delay_steps`).
+* ``obs_noise`` s: Gaussian noise of standard deviation s (rad) on the six joint angles and 10 s
+  (rad/s) on the six joint rates that the controller sees (the metrics and the fall check see the
+  true state). The noise is a counter-based hash of (seed, control step), so both backends draw
+  the same numbers without carrying a random state.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+CTRL_DT = 0.004  # s, one control period (episode.CTRL_SUBSTEPS x 2 ms)
+MASS_SCALE_RANGE = (0.5, 2.0)
+FRICTION_RANGE = (0.1, 2.0)
+DELAY_MS_RANGE = (0.0, 50.0)
+OBS_NOISE_RANGE = (0.0, 0.1)
+MAX_DELAY_STEPS = int(round(DELAY_MS_RANGE[1] / 1000.0 / CTRL_DT))  # 13 (12.5 rounds up)
+RATE_NOISE_FACTOR = 10.0  # rad/s of rate noise per rad of angle noise
+NU = 6  # actuators
+
+
+def delay_steps(delay_ms: float) -> int:
+    """Actuation delay in whole control periods for a delay in ms (round half up)."""
+    return int(np.floor(float(delay_ms) / 1000.0 / CTRL_DT + 0.5 + 1e-9))
+
+
+def is_nominal(mass_scale: float = 1.0, friction: float | None = None, delay: int = 0,
+               obs_noise: float = 0.0, nominal_friction: float = 1.0) -> bool:
+    """True if the values change nothing (the runners then skip the variation machinery)."""
+    mu = nominal_friction if friction is None else friction
+    return mass_scale == 1.0 and mu == nominal_friction and delay == 0 and obs_noise == 0.0
+
+
+# ---- model -----------------------------------------------------------------------------------
+def scaled_model_fields(xp, fields: dict[str, Any], mass_scale, friction) -> dict[str, Any]:
+    """The varied model fields from the nominal ones (``body_mass`` (nbody,), ``body_inertia``
+    (nbody, 3), ``body_subtreemass``, ``body_invweight0`` (nbody, 2), ``dof_invweight0`` (nv,),
+    ``geom_friction`` (ngeom, 3)); ``mass_scale`` dimensionless, ``friction`` the sliding
+    coefficient. Same function for ``mx.replace`` and for writing into an ``MjModel``."""
+    f = mass_scale
+    out = {
+        "body_mass": fields["body_mass"] * f,
+        "body_inertia": fields["body_inertia"] * f,
+        "body_subtreemass": fields["body_subtreemass"] * f,
+        "body_invweight0": fields["body_invweight0"] / f,
+        "dof_invweight0": fields["dof_invweight0"] / f,
+    }
+    gf = fields["geom_friction"]
+    col = xp.arange(gf.shape[-1]) == 0
+    out["geom_friction"] = xp.where(col[None, :], friction, gf)
+    return out
+
+
+MODEL_FIELDS = ("body_mass", "body_inertia", "body_subtreemass", "body_invweight0",
+                "dof_invweight0", "geom_friction")
+
+
+def vary_mjx(mx, mass_scale, friction):
+    """An ``mjx.Model`` with the scenario's mass scale and friction (traceable: call it inside
+    the vmapped episode, each environment gets its own model fields, nothing recompiles)."""
+    import jax.numpy as jnp
+
+    nominal = {k: getattr(mx, k) for k in MODEL_FIELDS}
+    return mx.replace(**scaled_model_fields(jnp, nominal, mass_scale, friction))
+
+
+class CpuModelVariation:
+    """Applies and undoes the variation on one ``mujoco.MjModel`` (the CPU runner reuses it)."""
+
+    def __init__(self, m):
+        self.m = m
+        self.nominal = {k: np.array(getattr(m, k), copy=True) for k in MODEL_FIELDS}
+
+    def apply(self, mass_scale: float, friction: float) -> None:
+        """Write the varied fields into the model (the nominal copy is kept)."""
+        new = scaled_model_fields(np, self.nominal, float(mass_scale), float(friction))
+        for k, v in new.items():
+            getattr(self.m, k)[...] = v
+
+
+# ---- actuation delay -------------------------------------------------------------------------
+def init_history(xp, like=None):
+    """Zero torque history (MAX_DELAY_STEPS + 1, 6): row j is the command of j periods ago."""
+    z = xp.zeros((MAX_DELAY_STEPS + 1, NU))
+    return z if like is None else z + 0.0 * like[None, :]
+
+
+def delay(xp, hist, ctrl, k):
+    """Push the new command ``ctrl`` (6,) into the history and return ``(hist_next, applied)``,
+    ``applied`` = the command of ``k`` control periods ago (``k`` = 0: ``ctrl`` itself)."""
+    hist = xp.concatenate([ctrl[None, :], hist[:-1]], axis=0)
+    sel = (xp.arange(MAX_DELAY_STEPS + 1) == k)[:, None]
+    return hist, xp.where(sel, hist, 0.0).sum(axis=0)
+
+
+# ---- observation noise -----------------------------------------------------------------------
+def _mix(xp, h):
+    """32-bit integer finaliser (murmur3 fmix32) on uint32 arrays, identical in numpy and jax."""
+    u = xp.uint32
+    h = h ^ (h >> u(16))
+    h = h * u(0x85EBCA6B)
+    h = h ^ (h >> u(13))
+    h = h * u(0xC2B2AE35)
+    return h ^ (h >> u(16))
+
+
+def hash_normal(xp, seed, step, n: int):
+    """``n`` standard normal numbers that depend only on (seed, step): Box-Muller on two hashed
+    uniforms per number. Stateless, so both runners draw the same sequence."""
+    u = xp.uint32
+    idx = xp.arange(2 * n, dtype=xp.uint32)
+    # (1,) arrays, not scalars: numpy wraps uint32 array arithmetic silently (scalars warn).
+    s = xp.reshape(xp.asarray(seed).astype(xp.uint32), (1,))
+    k = xp.reshape(xp.asarray(step).astype(xp.uint32), (1,))
+    base = s * u(0x9E3779B1) + k * u(0x7FEB352D) + u(0x2545F491)
+    h = _mix(xp, _mix(xp, base + idx * u(0x68E31DA4)) ^ u(0x1B873593))
+    x = (h >> u(8)).astype(xp.float32) * (1.0 / 16777216.0)  # [0, 1) in 2^-24 steps
+    u1 = 1.0 - x[:n]  # (0, 1]
+    u2 = x[n:]
+    return xp.sqrt(-2.0 * xp.log(u1)) * xp.cos(2.0 * np.pi * u2)
+
+
+def noisy(xp, obs, std, seed, step):
+    """The controller's view: ``obs`` with noise on joint angles (std rad) and joint rates
+    (``RATE_NOISE_FACTOR`` std rad/s) at control step ``step``."""
+    z = hash_normal(xp, seed, step, 12)
+    nq = std * z[:6].reshape(2, 3)
+    nqd = RATE_NOISE_FACTOR * std * z[6:].reshape(2, 3)
+    return obs._replace(q=obs.q + nq, qd=obs.qd + nqd)
+
+
+def record(scn) -> dict:
+    """JSON fields describing the variation of one scenario (SI units; delay in ms as applied)."""
+    return {
+        "mass_scale": float(np.asarray(scn.mass_scale)),
+        "friction": float(np.asarray(scn.friction)),
+        "delay_ms": float(np.asarray(scn.delay_steps)) * CTRL_DT * 1000.0,
+        "obs_noise": float(np.asarray(scn.obs_noise)),
+    }

@@ -1,0 +1,184 @@
+"""Robustness machinery (issue 13): model and sensing variations in both runners, the basin
+command, bad flag values. Small: 1-5 s episodes, one MJX compile."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjx_walk import cli, scenario, variation
+from mjx_walk.policy_io import load_policy
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return load_policy(cli.DEFAULT_POLICY)[0]
+
+
+def test_mass_scale_scales_total_mass_and_inertia_cpu(runner, policy):
+    m = runner.m
+    mass0, inertia0 = m.body_mass.copy(), m.body_inertia.copy()
+    assert abs(mass0.sum() - 30.0) < 1e-9
+    runner.run(policy, scenario.make(0.65, 0, None, "walking", 0, mass_scale=1.15,
+                                     friction=0.6), 0.1)
+    assert m.body_mass.sum() == pytest.approx(1.15 * 30.0, rel=1e-12)
+    np.testing.assert_allclose(m.body_inertia, 1.15 * inertia0, rtol=1e-12)
+    np.testing.assert_allclose(m.geom_friction[:, 0], 0.6)
+    # the next run with nominal values restores the nominal model exactly
+    runner.run(policy, scenario.make(0.65, 0, None, "walking", 0), 0.1)
+    np.testing.assert_array_equal(m.body_mass, mass0)
+    np.testing.assert_array_equal(m.body_inertia, inertia0)
+    np.testing.assert_array_equal(m.geom_friction[:, 0], 1.0)
+
+
+def test_mass_scale_in_the_dynamics(runner):
+    """Physics, not bookkeeping: in the air, a 30 N horizontal force on the torso accelerates
+    the CoM at 30 N / (F 30 kg)."""
+    import mujoco
+
+    m, d = runner.m, runner.d
+    for f in (0.85, 1.2):
+        runner.var.apply(f, 1.0)
+        mujoco.mj_resetData(m, d)
+        d.qpos[1] = 1.0  # 1 m up: no contact
+        d.xfrc_applied[:] = 0.0
+        d.xfrc_applied[runner.mc.torso_body_id, 0] = 30.0
+        for _ in range(50):
+            mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)  # cvel of the current velocities
+        mujoco.mj_subtreeVel(m, d)
+        assert d.subtree_linvel[0, 0] == pytest.approx(50 * m.opt.timestep / f, rel=1e-6)
+    d.xfrc_applied[:] = 0.0
+    runner.var.apply(1.0, 1.0)
+
+
+def test_mass_scale_and_friction_in_mjx_model(sim):
+    mxv = variation.vary_mjx(sim.mx, 1.15, 0.5)
+    assert float(mxv.body_mass.sum()) == pytest.approx(34.5, rel=1e-6)
+    np.testing.assert_allclose(np.asarray(mxv.body_inertia), 1.15 * np.asarray(sim.mx.body_inertia),
+                               rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(mxv.geom_friction)[:, 0], 0.5)
+    np.testing.assert_allclose(np.asarray(mxv.geom_friction)[:, 1:],
+                               np.asarray(sim.mx.geom_friction)[:, 1:])
+
+
+def test_delay_shifts_applied_torques_by_whole_control_steps(runner, policy):
+    assert variation.delay_steps(8.0) == 2 and variation.delay_steps(10.0) == 3
+    assert variation.delay_steps(0.0) == 0 and variation.delay_steps(50.0) == 13
+    for ms, k in ((8.0, 2), (20.0, 5)):
+        _, _, tr = runner.run(policy, scenario.make(0.65, 0, None, "walking", 0, delay_ms=ms),
+                              0.3, trace=True)
+        assert np.abs(tr.ctrl).max() > 1.0
+        np.testing.assert_array_equal(tr.applied[:k], 0.0)
+        np.testing.assert_array_equal(tr.applied[k:], tr.ctrl[:-k])
+        # and not by one step more or less
+        assert np.abs(tr.applied[k + 1:] - tr.ctrl[:-k - 1]).max() > 1e-3
+    _, _, tr = runner.run(policy, scenario.make(0.65, 0, None, "walking", 0), 0.1, trace=True)
+    np.testing.assert_array_equal(tr.applied, tr.ctrl)
+
+
+def test_delay_and_noise_same_in_numpy_and_jax():
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(0)
+    h_np, h_j = variation.init_history(np), variation.init_history(jnp)
+    for _ in range(6):
+        c = rng.standard_normal(6)
+        h_np, a_np = variation.delay(np, h_np, c, 3)
+        h_j, a_j = variation.delay(jnp, h_j, jnp.asarray(c, jnp.float32), jnp.int32(3))
+        np.testing.assert_allclose(np.asarray(a_j), a_np, atol=1e-6)
+    z_np = variation.hash_normal(np, 7, 123, 12)
+    z_j = variation.hash_normal(jnp, jnp.int32(7), jnp.int32(123), 12)
+    np.testing.assert_allclose(np.asarray(z_j), z_np, atol=1e-5)
+    big = np.concatenate([variation.hash_normal(np, s, k, 12) for s in range(5)
+                          for k in range(400)])
+    assert abs(big.mean()) < 0.03 and abs(big.std() - 1.0) < 0.03
+    assert not np.allclose(variation.hash_normal(np, 7, 124, 12), z_np)
+
+
+def test_mjx_variations_match_cpu(runner, policy):
+    """Mass, friction and noise per environment in ONE compiled batch agree with plain MuJoCo."""
+    from mjx_walk import rollout
+
+    cells = [scenario.make(0.65, 0, None, "walking", 0, mass_scale=1.15, friction=0.6),
+             scenario.make(0.65, 0, None, "walking", 1, mass_scale=0.85, obs_noise=0.02)]
+    res = rollout.evaluate({k: v[None] for k, v in policy.items()}, scenario.stack(cells), 1.0,
+                           vary=True)
+    for i, c in enumerate(cells):
+        out, _, _ = runner.run(policy, c, 1.0)
+        assert float(res["distance"][0, i]) == pytest.approx(out["distance"], abs=1e-4)
+        assert int(res["steps"][0, i]) == out["steps"]
+    assert abs(float(res["distance"][0, 0]) - float(res["distance"][0, 1])) > 1e-4
+
+
+def test_replay_json_records_variation(tmp_path):
+    out = tmp_path / "r.json"
+    rc = cli.main(["replay", "--duration", "1", "--start", "walking", "--mass-scale", "1.1",
+                   "--friction", "0.7", "--delay-ms", "8", "--obs-noise", "0.01",
+                   "--json", str(out)])
+    assert rc == 0
+    r = json.loads(out.read_text())
+    assert (r["mass_scale"], r["friction"], r["delay_ms"], r["obs_noise"]) == (1.1, 0.7, 8.0,
+                                                                              0.01)
+
+
+def test_basin_2x2_writes_every_key(tmp_path):
+    out, png = tmp_path / "b.json", tmp_path / "b.png"
+    rc = cli.main(["basin", "--backend", "cpu", "--impulses", "-20:20:40", "--phases",
+                   "0:0.5:0.5", "--after", "2", "--duration", "5", "--workers", "2",
+                   "--json", str(out), "--plot", str(png)])
+    assert rc == 0
+    r = json.loads(out.read_text())
+    assert {"speed_cmd", "slope_deg", "cells"} <= set(r)
+    assert len(r["cells"]) == 4
+    for c in r["cells"]:
+        assert {"impulse_ns", "phase", "survived", "recovery_steps", "peak_speed",
+                "ip_viable"} <= set(c)
+        assert c["impulse_ns"] in (-20.0, 20.0) and c["phase"] in (0.0, 0.5)
+        assert isinstance(c["survived"], bool) and isinstance(c["ip_viable"], bool)
+        assert (c["peak_speed"] > 0.65) == (c["impulse_ns"] > 0)  # peak in the push's direction
+    starts = sorted({c["push_start_s"] for c in r["cells"]})
+    t_td, t_step = r["reference"]["touchdown_s"], r["reference"]["step_time_s"]
+    assert t_td > 2.0 and 0.2 < t_step < 1.5
+    np.testing.assert_allclose(starts, [t_td, t_td + 0.5 * t_step])
+    assert png.stat().st_size > 1000
+
+
+def test_ip_viability_shape():
+    """The IP prediction: a small push is viable at every phase, a huge backward one early in
+    the step is not (the pendulum falls back before mid-stance)."""
+    from mjx_walk import basin
+
+    p = basin.policy_at(load_policy(cli.DEFAULT_POLICY)[0], basin.BasinSpec())
+    spec = basin.BasinSpec(impulses=(-80.0, -5.0, 5.0), phases=(0.0, 0.5))
+    v = basin.ip_viable(p, spec, 0.74)
+    assert v[1:].all() and not v[0, 0]
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["replay", "--mass-scale", "3"], "--mass-scale must be in"),
+    (["replay", "--friction", "nan"], "finite"),
+    (["replay", "--delay-ms", "-4"], "--delay-ms must be in"),
+    (["replay", "--obs-noise", "0.5"], "--obs-noise must be in"),
+    (["replay", "--mass-scale", "0.9:1.1"], "one value"),
+    (["grid", "--friction", "1.2:0.5"], "LO must be <= HI"),
+    (["grid", "--mass-scale", "x"], "a number or LO:HI"),
+    (["basin", "--phases", "0:1.5:0.5"], "--phases must lie in"),
+    (["basin", "--impulses", "a:b:c"], "could not convert"),
+    (["basin", "--duration", "4"], "must exceed --after"),
+    (["basin", "--push-duration", "0"], "--push-duration must be in"),
+])
+def test_bad_flag_values_exit_2(args, msg, capsys):
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0], err
+
+
+def test_bad_flag_no_traceback_subprocess():
+    p = subprocess.run([sys.executable, "-m", "mjx_walk.cli", "basin", "--friction", "inf"],
+                       capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in p.stderr.strip().splitlines() if "warp" not in ln]
+    assert p.returncode == 2 and len(lines) == 1 and "finite" in lines[0]
+    assert "Traceback" not in p.stderr
