@@ -5,7 +5,7 @@
    range and all drawn at random per run (mass x0.85-1.15, friction 0.5-1.2, 8 ms actuation
    delay, 0.02 rad observation noise);
 3. 60 s walks on every grid cell;
-4. step-up / step-down terrain (when :mod:`mjx_walk.terrain` exists).
+4. step-ups and step-downs of up to 5 cm at 0.6-1.2 m/s (``--terrain``, plain MuJoCo).
 
     python experiments/robustness.py [--policy checkpoints/default.npz] [--out experiments/results]
         [--only basins,variations,long,terrain] [--reuse] [--workers 2]
@@ -134,9 +134,29 @@ def section_long(policy: str, workers: int) -> dict:
                      "runs": runs}}
 
 
+TERRAINS = {
+    "up 2 cm": "steps:0.02@2",
+    "up 5 cm": "steps:0.05@2",
+    "down 2 cm": "steps:-0.02@2",
+    "down 5 cm": "steps:-0.05@2",
+    "3 cm platform (up at 2 m, down at 3.5 m)": "steps:0.03@2,-0.03@3.5",
+    "5 cm ditch (down at 2 m, up at 3 m)": "steps:-0.05@2,0.05@3",
+    "stairs up 3 x 2 cm, 0.6 m apart": "steps:0.02@2,0.02@2.6,0.02@3.2",
+    "stairs down 3 x 2 cm, 0.6 m apart": "steps:-0.02@2,-0.02@2.6,-0.02@3.2",
+}
+TERRAIN_SPEEDS = "0.6:1.2:0.2"
+TERRAIN_DURATION = 12.0
+
+
 def section_terrain(policy: str, workers: int) -> dict:
-    """Step terrain: not measured until ``--terrain`` exists (:mod:`mjx_walk.terrain`)."""
-    return {"terrain": None}
+    out = {}
+    for name, spec in TERRAINS.items():
+        print(f"  terrain {name}", flush=True)
+        runs, wall = run_grid(policy, ["--terrain", spec, "--speeds", TERRAIN_SPEEDS,
+                                       "--slopes", "0"], TERRAIN_DURATION, workers)
+        out[name] = {"terrain": spec, "duration_s": TERRAIN_DURATION, "wall_s": wall,
+                     "success": _success(runs), "runs": runs}
+    return {"terrain": out}
 
 
 SECTIONS = {"basins": section_basins, "variations": section_variations, "long": section_long,
@@ -210,9 +230,30 @@ def write_report(out: Path, data: dict) -> None:
                f"({L['wall_s']:.0f} s wall). ok = accepted, fell, else the mean speed of the last "
                "5 s (m/s):", "", *_cell_table(L["runs"]), "", "![60 s](robustness_long.png)", ""]
     if data.get("terrain"):
-        md += ["## Step terrain", "", *data["terrain"].get("md", []), ""]
+        T = data["terrain"]
+        speeds = sorted({r["speed_cmd"] for v in T.values() for r in v["runs"]})
+        md += ["## Step terrain", "",
+               f"Walking start on flat ground, {TERRAIN_DURATION:g} s; the ground steps at the "
+               "given distances from the start (`--terrain`, plain MuJoCo only). The controller "
+               "is blind to the ground height; only contact sensing and the fall check measure "
+               "from the local ground. ok = accepted, fell, else the mean speed of the last 5 s.",
+               "", "| sequence | `--terrain` | " + " | ".join(f"{v:g} m/s" for v in speeds)
+               + " | accepted | no fall |", "|---" * (len(speeds) + 4) + "|"]
+        tot = ok_n = alive_n = 0
+        for name, v in T.items():
+            by = {r["speed_cmd"]: r for r in v["runs"]}
+            cells = [("ok" if acceptance(by[s]) else "fell" if by[s]["fell"] else
+                      f"{by[s]['mean_speed']:.2f}") for s in speeds]
+            sc = v["success"]
+            tot += sc["runs"]
+            ok_n += sc["accepted"]
+            alive_n += sc["no_fall"]
+            md.append(f"| {name} | `{v['terrain']}` | " + " | ".join(cells)
+                      + f" | {sc['accepted']}/{sc['runs']} | {sc['no_fall']}/{sc['runs']} |")
+        md += ["", f"Overall: {ok_n}/{tot} accepted ({100 * ok_n / tot:.0f} %), {alive_n}/{tot} "
+               "without a fall.", ""]
     else:
-        md += ["## Step terrain", "", "Not measured: `--terrain` is not implemented yet.", ""]
+        md += ["## Step terrain", "", "Not measured in this report.", ""]
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
 
 

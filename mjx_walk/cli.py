@@ -92,6 +92,25 @@ def _variation_draw(specs: dict, rng) -> dict:
     return {k: (lo if lo == hi else float(rng.uniform(lo, hi))) for k, (lo, hi) in specs.items()}
 
 
+def _terrain_arg(a):
+    """``--terrain`` -> a :class:`mjx_walk.terrain.Terrain` or None (flat), checked."""
+    text = getattr(a, "terrain", None)
+    if text is None:
+        return None
+    from mjx_walk import terrain
+
+    try:
+        t = terrain.parse(text)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if getattr(a, "backend", "cpu") != "cpu":
+        raise UsageError("--terrain runs on --backend cpu only (MJX step terrain is not built "
+                         "yet)")
+    if getattr(a, "controller", "descriptive") != "descriptive":
+        raise UsageError("--terrain needs --controller descriptive")
+    return t
+
+
 def _varies(cells) -> bool:
     from mjx_walk import variation as V
 
@@ -164,6 +183,7 @@ def _replay(a) -> dict:
     if a.controller == "lipm" and a.backend == "mjx":
         raise UsageError("--controller lipm runs on --backend cpu only (its QP is CPU code)")
     scn = _scenario_args(a)
+    ter = _terrain_arg(a)
     params, meta, kind = _load(a.policy)  # neither imports MuJoCo
     # MuJoCo reads MUJOCO_GL once, when first imported: choose before anything imports it.
     if outs["video"] and not _choose_gl(fallback_gif):
@@ -175,7 +195,7 @@ def _replay(a) -> dict:
     if a.backend == "cpu":
         from mjx_walk import cpu, video
 
-        runner = cpu.Runner()
+        runner = cpu.Runner(terrain=ter)
         if a.controller == "lipm":
             from mjx_walk.baseline.agent import LipmAgent
 
@@ -304,8 +324,9 @@ def cmd_demo(a) -> int:
 def _grid_cell_cpu(job):
     from mjx_walk import cpu
 
-    params, scn, duration, policy = job
-    runner = cpu.Runner()
+    params, scn, duration, policy = job[:4]
+    ter = job[4] if len(job) > 4 else None
+    runner = cpu.Runner(terrain=ter)
     r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
     return r
 
@@ -329,6 +350,7 @@ def cmd_grid(a) -> int:
     _finite("duration", a.duration, 0.01, 3600.0)
     push = _push(a.push)
     var = _variation_args(a, ranges=True)
+    ter = _terrain_arg(a)
     params, meta, kind = _load(a.policy)
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
@@ -355,7 +377,7 @@ def cmd_grid(a) -> int:
     else:
         from multiprocessing import get_context
 
-        jobs = [(params, c, a.duration, str(a.policy)) for c in cells]
+        jobs = [(params, c, a.duration, str(a.policy), ter) for c in cells]
         with get_context("spawn").Pool(a.workers or os.cpu_count()) as pool:
             results = pool.map(_grid_cell_cpu, jobs)
         for r in results:
@@ -590,6 +612,12 @@ def _variation_flags(p, ranges: bool = False):
                    help=f"joint-angle noise std, rad (rates 10x, rad/s), 0..0.1{r}")
 
 
+def _terrain_flag(p):
+    p.add_argument("--terrain", default=None,
+                   help="steps:H@X[,H@X...]: the ground steps up by H m (negative: down, "
+                        "|H| <= 0.1) at X m from the start (--backend cpu)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="mjx-walk", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
@@ -600,6 +628,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
     _scenario_flags(p)
     _variation_flags(p)
+    _terrain_flag(p)
     p.add_argument("--json", default=None, help="write the result object here")
     p.add_argument("--plot", default=None, help="speed and footholds figure (.png)")
     p.add_argument("--snapshots", default=None, help="stick-figure strip of one gait cycle (.png)")
@@ -631,6 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None)
     p.add_argument("--plot", default=None)
     _variation_flags(p, ranges=True)
+    _terrain_flag(p)
     p.set_defaults(fn=cmd_grid)
 
     p = sub.add_parser("basin", help="push-recovery basin: impulse x phase at one command")

@@ -46,16 +46,27 @@ class Descriptive:
         self.pc = episode.policy_at(np, self.p, scn)  # the command is fixed for the episode
         return episode.start(np, self.pc, mc, d, scn, duration)
 
-    def act(self, mc, cs, d, scn, dt, noise_step=None):
-        return episode.act(np, self.pc, mc, cs, d, scn, dt, noise_step=noise_step)
+    def act(self, mc, cs, d, scn, dt, noise_step=None, ground=None):
+        return episode.act(np, self.pc, mc, cs, d, scn, dt, noise_step=noise_step,
+                           ground=ground)
 
 
 class Runner:
     """Holds one compiled model and data; :meth:`run` plays one scenario."""
 
-    def __init__(self, spec: robot.RobotSpec | None = None):
+    def __init__(self, spec: robot.RobotSpec | None = None, terrain=None):
+        """``terrain``: a :class:`mjx_walk.terrain.Terrain` (step terrain built into the model)
+        or None (flat)."""
         self.spec = spec or robot.RobotSpec()
-        self.m = robot.load_model(spec)
+        self.terrain = terrain if terrain is not None and terrain.steps else None
+        if self.terrain is None:
+            self.m = robot.load_model(spec)
+        else:
+            from mjx_walk import terrain as T
+
+            self.m = mujoco.MjModel.from_xml_string(
+                T.add_to_mjcf(robot.build_mjcf(self.spec), self.terrain))
+        self.ground = None if self.terrain is None else self.terrain.arrays()
         self.d = mujoco.MjData(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
         self.var = variation.CpuModelVariation(self.m)
@@ -85,10 +96,10 @@ class Runner:
         rec = [] if trace else None
         t0 = time.perf_counter()
         for i in range(n):
+            kw = {} if self.ground is None else {"ground": self.ground}
             if noisy:
-                obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt, noise_step=i)
-            else:
-                obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt)
+                kw["noise_step"] = i
+            obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt, **kw)
             if hist is not None:
                 hist, applied = variation.delay(np, hist, np.asarray(ctrl, float), k_delay)
                 d.ctrl[:] = applied
@@ -127,4 +138,7 @@ def replay_json(runner: Runner, agent, scn: Scenario, duration: float, *,
     summary, acc, tr = runner.run(agent, scn, duration, trace=trace, render_fn=render_fn)
     out = metrics.to_json(summary, acc, scn, duration=duration, backend="cpu",
                           controller=controller, policy=policy, wall_s=summary["wall_s"])
+    from mjx_walk import terrain
+
+    out.update(terrain.record(runner.terrain))
     return out, tr

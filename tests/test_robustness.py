@@ -157,7 +157,46 @@ def test_ip_viability_shape():
     assert v[1:].all() and not v[0, 0]
 
 
+def test_terrain_geometry_where_the_spec_says():
+    import mujoco
+
+    from mjx_walk import cpu, terrain
+
+    t = terrain.parse("steps:0.05@2,-0.03@4,-0.04@6.5")
+    r = cpu.Runner(terrain=t)
+    m, d = r.m, r.d
+    d.qpos[0] = -100.0  # the robot out of the way of the rays
+    mujoco.mj_forward(m, d)
+    for x, h in ((0.0, 0.0), (1.99, 0.0), (2.01, 0.05), (3.99, 0.05), (4.01, 0.02), (6.49, 0.02),
+                 (6.51, -0.02), (50.0, -0.02)):
+        gid = np.zeros(1, np.int32)
+        dist = mujoco.mj_ray(m, d, np.array([x, 0.0, 2.0]), np.array([0.0, 0.0, -1.0]), None,
+                             1, -1, gid)
+        assert 2.0 - dist == pytest.approx(h, abs=1e-9), x
+        assert terrain.height(np, *t.arrays(), x) == pytest.approx(h, abs=1e-12)
+    assert t.spec == "steps:0.05@2,-0.03@4,-0.04@6.5"
+
+
+def test_terrain_walk_records_and_senses_the_ground(tmp_path):
+    """Over a 3 cm platform at 1 m/s: the JSON records the terrain, touchdowns on the platform
+    are sensed (the foothold sequence continues past it), the robot does not fall."""
+    out = tmp_path / "t.json"
+    assert cli.main(["replay", "--speed", "1.0", "--start", "walking", "--duration", "6",
+                     "--terrain", "steps:0.03@2,-0.03@3.5", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["terrain"] == "steps:0.03@2,-0.03@3.5"
+    assert r["terrain_steps"] == [{"height_m": 0.03, "at_m": 2.0}, {"height_m": -0.03, "at_m": 3.5}]
+    assert not r["fell"]
+    on = [x for x in r["footholds_x"] if 2.1 < x < 3.4]
+    assert len(on) >= 2 and r["footholds_x"][-1] > 4.5
+
+
 @pytest.mark.parametrize("args,msg", [
+    (["replay", "--terrain", "steps:0.2@2"], "|H| <= 0.1"),
+    (["replay", "--terrain", "stairs"], "--terrain must be steps:"),
+    (["replay", "--terrain", "steps:0.05@nan"], "non-finite"),
+    (["replay", "--terrain", "steps:0.05@3,0.02@2"], "must increase"),
+    (["replay", "--terrain", "steps:0.05@2", "--backend", "mjx"], "--backend cpu only"),
     (["replay", "--mass-scale", "3"], "--mass-scale must be in"),
     (["replay", "--friction", "nan"], "finite"),
     (["replay", "--delay-ms", "-4"], "--delay-ms must be in"),
