@@ -8,7 +8,8 @@ stance-knee target, from a walking and a rest start, in plain MuJoCo (one proces
 keeps the combination with the best ES fitness (``mjx_walk.optim.fitness``, default weights).
 
     python experiments/seed_sweep.py --base POLICY.npz --out experiments/results/seed_sweep
-        [--stage 1|2] [--only-failing PREVIOUS/sweep.json] [--duration 8] [--workers 2]
+        [--stage 1|2] [--only-failing PREVIOUS/sweep.json] [--knots 1.6:-10,...] [--duration 8]
+        [--workers 2]
 
 Writes ``OUT/sweep.json`` (every run) and ``OUT/policy.npz`` (the base with the chosen values).
 """
@@ -97,6 +98,8 @@ def main() -> None:
     ap.add_argument("--only-failing", default=None,
                     help="sweep.json of an earlier stage (or a grid_results grid.json): sweep "
                          "only the knots with unaccepted runs")
+    ap.add_argument("--knots", default=None,
+                    help="sweep only these knots, SPEED:SLOPE_DEG[,...] (e.g. 1.6:-10,1.6:10)")
     a = ap.parse_args()
     base, meta, _ = policy_io.load_policy(a.base)
     knots = [(i, j) for i in range(P.NV) for j in range(P.NS)]
@@ -109,6 +112,14 @@ def main() -> None:
         prev = json.loads(Path(a.only_failing).read_text())["picks"]
         knots = [(P.SPEED_KNOTS.index(pk["speed"]), P.SLOPE_KNOTS_DEG.index(pk["slope_deg"]))
                  for pk in prev if pk["accepted"] < pk["of"]]
+    if a.knots:
+        try:
+            knots = [(P.SPEED_KNOTS.index(round(float(v), 6)),
+                      P.SLOPE_KNOTS_DEG.index(float(sl)))
+                     for v, sl in (kv.split(":") for kv in a.knots.split(","))]
+        except ValueError:
+            raise SystemExit(f"--knots: {a.knots!r} is not SPEED:SLOPE pairs on the knots "
+                             f"{P.SPEED_KNOTS} x {P.SLOPE_KNOTS_DEG}") from None
     cands = combos(a.stage) + [()]  # () = keep the base: a pick is never worse than it
     jobs = [(base, i, j, c, st, seed, a.duration) for i, j in knots for c in cands
             for st, seed in STARTS]
