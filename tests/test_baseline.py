@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import warnings
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -14,6 +17,7 @@ from mjx_walk import model as robot
 from mjx_walk.baseline import LipmAgent, lipm, tsc
 
 warnings.filterwarnings("ignore", module="qpsolvers")
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_lipm_matrices_match_integration() -> None:
@@ -78,10 +82,55 @@ def test_tsc_standing_dynamics_and_friction() -> None:
     assert abs(got[0] - 0.3) < 0.05
 
 
-@pytest.mark.parametrize("duration", [5.0])
-def test_agent_walks_flat(duration: float) -> None:
+@pytest.mark.parametrize("start", ["rest", "walking"])
+def test_agent_walks_10s(start: str) -> None:
+    """10 s at 0.65 m/s without a fall, at the commanded speed (within 15 %) and stepping.
+
+    Replaces a distance check (> 0.5 m in 5 s) that a baseline shuffling at 0.1 m/s passed.
+    """
     runner = cpu.Runner()
-    summary, _, _ = runner.run(LipmAgent(runner.m), scenario.make(0.65, 0.0), duration)
-    assert not bool(summary["fell"])
-    assert float(summary["distance"]) > 0.5
-    assert int(summary["steps"]) >= 6
+    v, dur = 0.65, 10.0
+    summary, _, _ = runner.run(LipmAgent(runner.m), scenario.make(v, 0.0, start=start), dur)
+    assert not bool(summary["fell"]), f"fell at {float(summary['fall_time_s']):.2f} s"
+    speed = float(summary["mean_speed"])  # last 5 s, along the ground
+    assert abs(speed - v) / v <= 0.15, f"mean speed {speed:.3f} m/s for {v} m/s"
+    assert float(summary["distance"]) >= 0.7 * v * dur
+    assert 1.5 <= float(summary["cadence_steps_per_s"]) <= 4.0
+
+
+def _compare_module():
+    spec = importlib.util.spec_from_file_location("compare_baseline", ROOT / "experiments"
+                                                  / "compare_baseline.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_compare_script_subgrid_writes_every_key(tmp_path: Path) -> None:
+    """The comparison on a two-speed sub-grid (short runs, one push per direction): one row per
+    (controller, speed, slope) with every key, and the Markdown and figure beside the JSON."""
+    mod = _compare_module()
+    out = tmp_path / "cmp"
+    rc = mod.main(["--out", str(out), "--speeds", "0.4,0.65", "--slopes", "0",
+                   "--duration", "2.5", "--push-run", "2.5", "--push-start", "1.5",
+                   "--bisect-iters", "0", "--max-impulse", "2"])
+    assert rc == 0
+    rows = json.loads(out.with_suffix(".json").read_text())["rows"]
+    got = {(r["controller"], r["speed_cmd"], r["slope_deg"]) for r in rows}
+    assert got == {(c, v, 0.0) for c in ("descriptive", "lipm") for v in (0.4, 0.65)}
+    for r in rows:
+        assert set(mod.KEYS) <= set(r), set(mod.KEYS) - set(r)
+        assert r["walks"], r
+        for k in mod.KEYS[3:]:
+            assert r[k] is not None and np.isfinite(r[k]), (k, r)
+    assert out.with_suffix(".md").read_text().count("| lipm |") == 3  # 2 speeds + the slope table
+    assert out.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_compare_script_bad_input_exits_2(capsys: pytest.CaptureFixture) -> None:
+    mod = _compare_module()
+    assert mod.main(["--speeds", "0,0.65"]) == 2
+    assert mod.main(["--speeds", "0.4,nan"]) == 2
+    assert mod.main(["--controllers", "lipm,ppo"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(line.startswith("compare_baseline:") for line in err)

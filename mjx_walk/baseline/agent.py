@@ -39,7 +39,9 @@ class LipmConfig:
     com_height: float = 0.80  # m: LIPM CoM height z_c (straight-leg standing CoM ~ 0.878)
     mpc: lipm.MPCConfig = lipm.MPCConfig()
     qp: tsc.TSCConfig = tsc.TSCConfig()
-    settle_time: float = 0.5  # s: initial double support that lowers the CoM
+    settle_time: float = 0.5  # s: initial double support that lowers the CoM (rest start)
+    walk_settle_time: float = 0.05  # s: the same from a walking start (the CoM keeps moving)
+    first_step_time: float = 0.3  # s: first step from a walking start (feet side by side)
     settle_shift: float = 0.03  # m: CoM moved forward during the settle phase
     early: float = 0.03  # s: touchdown accepted from T - early on (foot within 4 mm of floor)
     late: float = 0.12  # s: a step is forced to end at T + late without touchdown
@@ -50,6 +52,11 @@ class LipmConfig:
     settle: float = 0.05  # fraction of T before the end by which the foot is over its target
     swing_down: float = 0.0  # m: the swing target ends this far below the floor at T
     land_speed: float = 0.15  # m/s: the swing target keeps descending after T (late touchdown)
+    # The descent ends at T with the foot still moving down at land_speed (a cubic that starts
+    # at rest), not easing in: an eased-in foot hovers within the contact threshold for ~30 ms,
+    # so touchdowns came early and the MPC, which plans for a touchdown at T, misjudged every
+    # step (1 cm of CoM travel ~ 0.08 m/s of speed).
+    land_moving: bool = True
     kp_com_x: float = 5.0
     kd_com_x: float = 3.0
     kp_com_z: float = 150.0
@@ -67,6 +74,17 @@ class LipmConfig:
     w_posture: float = 1e-3
     dist_gain: float = 0.3  # per-step filter gain of the LIPM-error estimate (0 = plain MPC)
     knee_nominal: float = 0.6  # rad: posture-task knee angle (null space only)
+    # Step time T(v) = clip(step_time + step_time_slope (v - 0.65), min, max): a fixed T would
+    # need 0.45 m steps at 1 m/s; humans shorten T as they speed up.
+    step_time_slope: float = -0.15  # s per m/s
+    step_time_min: float = 0.30  # s
+    step_time_max: float = 0.55  # s
+    # Integral speed feedback: the MPC is commanded v_des + v_corr, v_corr += ki (v_des -
+    # v_step) per step. The LIPM misses what swing-leg momentum and landing timing do to the
+    # CoM, and its foot placement is so sensitive (1 cm ~ 0.08 m/s) that the offset-free
+    # estimate alone leaves a steady speed error.
+    speed_ki: float = 0.3
+    speed_corr_max: float = 0.5  # fraction of v_des that the correction may add or remove
 
 
 @dataclasses.dataclass
@@ -88,6 +106,11 @@ class LipmState:
     dist: Any = None  # (2,) offset-free MPC: filtered per-step LIPM prediction error [m, m/s]
     td_state: Any = None  # (2,) gravity-frame CoM state at the last touchdown
     td_foot: float = 0.0  # m: support (gravity frame) during the step that just ended
+    mpc: Any = None  # MPCConfig of this episode (its step time follows the commanded speed)
+    settle_time: float = 0.5  # s: this episode's settle phase
+    step_T: float = 0.45  # s: duration of the current step (the first one may be shorter)
+    v0: float = 0.0  # m/s: gravity-frame CoM speed at t = 0
+    v_corr: float = 0.0  # m/s: integral speed correction added to the MPC's command
 
 
 def _smooth(s: float) -> tuple[float, float, float]:
@@ -125,17 +148,30 @@ class LipmAgent:
         pos = rot @ d.subtree_com[self.torso][[0, 2]]
         return pos, j @ d.qvel, j, rot @ jdq
 
-    def _new_step(self, st: LipmState, d: mujoco.MjData, slope: float, stance: int) -> None:
+    def step_time(self, v_des: float) -> float:
+        """Step time T (s) for a commanded speed ``v_des`` (m/s)."""
+        cfg = self.cfg
+        t = cfg.mpc.step_time + cfg.step_time_slope * (v_des - 0.65)
+        return float(np.clip(t, cfg.step_time_min, cfg.step_time_max))
+
+    def _new_step(self, st: LipmState, d: mujoco.MjData, slope: float, stance: int,
+                  v_des: float) -> None:
+        cfg = self.cfg
         pos, vel, _, _ = self._com(d, slope)
         s_now = np.array([pos[0], vel[0]])
-        if st.td_state is not None and self.cfg.dist_gain > 0.0:
-            pred = lipm.lipm_propagate(st.td_state, st.td_foot, st.t_step, self.w)
-            err = (s_now - pred) * (self.cfg.mpc.step_time / max(st.t_step, 1e-3))
-            st.dist = (1.0 - self.cfg.dist_gain) * st.dist + self.cfg.dist_gain * err
+        if st.td_state is not None:
+            if cfg.dist_gain > 0.0:
+                pred = lipm.lipm_propagate(st.td_state, st.td_foot, st.t_step, self.w)
+                err = (s_now - pred) * (st.mpc.step_time / max(st.t_step, 1e-3))
+                st.dist = (1.0 - cfg.dist_gain) * st.dist + cfg.dist_gain * err
+            v_step = (s_now[0] - st.td_state[0]) / max(st.t_step, 1e-3)
+            lim = cfg.speed_corr_max * abs(v_des)
+            st.v_corr = float(np.clip(st.v_corr + cfg.speed_ki * (v_des - v_step), -lim, lim))
         st.td_state = s_now
         st.td_foot = float(d.xpos[self.mc.foot_body_ids[stance], 0] * np.cos(slope))
         st.stance = stance
         st.t_step = 0.0
+        st.step_T = st.mpc.step_time
         st.foot_x = float(d.xpos[self.mc.foot_body_ids[stance], 0])
         st.s_start = np.array([pos[0], vel[0]])
         sw = d.xpos[self.mc.foot_body_ids[1 - stance]]
@@ -150,7 +186,7 @@ class LipmAgent:
         ``descend`` of the step; past T it keeps descending at ``land_speed``.
         """
         cfg = self.cfg
-        T = cfg.mpc.step_time
+        T = st.step_T
         sph = st.t_step / T
         x0, z0 = st.swing_start
 
@@ -163,9 +199,18 @@ class LipmAgent:
         dx = st.target_x - x0
         up = seg(0.0, cfg.lift)
         down = seg(1.0 - cfg.descend, 1.0)
+        drop = cfg.swing_height + cfg.swing_down
+        if cfg.land_moving:
+            # d(s) = a s^2 + b s^3: d(0) = d'(0) = 0, d(1) = 1, d'(1) = k (ends at land_speed)
+            dur = cfg.descend * T
+            k = min(cfg.land_speed * dur / max(drop, 1e-6), 2.0)
+            a_, b_ = 3.0 - k, k - 2.0
+            sd = float(np.clip((sph - (1.0 - cfg.descend)) / cfg.descend, 0.0, 1.0))
+            inside = 0.0 < sd < 1.0
+            down = (a_ * sd**2 + b_ * sd**3, (2 * a_ * sd + 3 * b_ * sd**2) / dur * inside,
+                    (2 * a_ + 6 * b_ * sd) / dur**2 * inside)
         top = ankle_h + cfg.swing_height
         late = max(st.t_step - T, 0.0)
-        drop = cfg.swing_height + cfg.swing_down
         z = z0 + (top - z0) * up[0] - drop * down[0] - cfg.land_speed * late
         zd = (top - z0) * up[1] - drop * down[1] - cfg.land_speed * (late > 0.0)
         zdd = (top - z0) * up[2] - drop * down[2]
@@ -176,8 +221,13 @@ class LipmAgent:
         """Initial agent state and metric accumulators (``d`` after forward kinematics)."""
         mujoco.mj_forward(self.m, d)
         slope = float(scn.slope)
-        pos, _, _, _ = self._com(d, slope)
-        st = LipmState(com0=pos, dist=np.zeros(2))
+        pos, vel, _, _ = self._com(d, slope)
+        walking = bool(scn.walking)
+        st = LipmState(com0=pos, dist=np.zeros(2),
+                       mpc=dataclasses.replace(self.cfg.mpc,
+                                               step_time=self.step_time(float(scn.speed))),
+                       settle_time=self.cfg.walk_settle_time if walking else self.cfg.settle_time,
+                       v0=float(vel[0]) if walking else 0.0)
         st.foot_x = float(d.xpos[mc.foot_body_ids[0], 0])
         obs = desc.observe(np, mc, d)
         return st, metrics.init(np, obs.com[0], duration)
@@ -192,14 +242,16 @@ class LipmAgent:
         st.t += dt
         st.t_step += dt
         # --- supervisory state machine ---
-        if st.settling and st.t >= cfg.settle_time:
+        if st.settling and st.t >= st.settle_time:
             st.settling = False
-            self._new_step(st, d, slope, 0)
+            self._new_step(st, d, slope, 0, v_des)
+            if st.v0 > 0.0:  # feet side by side and already moving: a quick first step
+                st.step_T = min(cfg.first_step_time, st.step_T)
         elif not st.settling:
             sw = 1 - st.stance
-            T = cfg.mpc.step_time
+            T = st.step_T
             if (st.t_step >= T - cfg.early and bool(obs.contact[sw])) or st.t_step > T + cfg.late:
-                self._new_step(st, d, slope, sw)
+                self._new_step(st, d, slope, sw, v_des)
                 st.steps += 1
                 touchdown = True
         pos, vel, jcom, jcom_dq = self._com(d, slope)
@@ -207,10 +259,11 @@ class LipmAgent:
         c = np.cos(slope)
         # --- CoM ---
         if st.settling:
-            a, ad, add = _smooth(st.t / cfg.settle_time)
-            dur = cfg.settle_time
-            f_ref = st.com0[0] + cfg.settle_shift * a
-            fd_ref, fdd_ref = cfg.settle_shift * ad / dur, cfg.settle_shift * add / dur**2
+            dur = st.settle_time
+            a, ad, add = _smooth(st.t / dur)
+            shift = 0.0 if st.v0 > 0.0 else cfg.settle_shift
+            f_ref = st.com0[0] + st.v0 * st.t + shift * a
+            fd_ref, fdd_ref = st.v0 + shift * ad / dur, shift * add / dur**2
             u_goal = cfg.com_height + np.tan(slope) * f_ref
             u_ref = st.com0[1] + (u_goal - st.com0[1]) * a
             ud_ref = (u_goal - st.com0[1]) * ad / dur
@@ -235,12 +288,11 @@ class LipmAgent:
         tasks.append(tsc.Task(jp, np.array([acc_p]), cfg.w_pitch))
         # --- swing foot to the MPC foothold ---
         if not st.settling:
-            T = cfg.mpc.step_time
-            t_rem = T - st.t_step
+            t_rem = st.step_T - st.t_step
             if t_rem > cfg.freeze:
                 p0 = st.foot_x * c
-                plan = lipm.plan_footholds(np.array([pos[0], vel[0]]), p0, t_rem, v_des,
-                                           self.w, cfg.mpc, st.dist)
+                plan = lipm.plan_footholds(np.array([pos[0], vel[0]]), p0, t_rem,
+                                           v_des + st.v_corr, self.w, st.mpc, st.dist)
                 st.footholds = plan
                 st.target_x = float(plan[0] / c)
             sw = 1 - st.stance

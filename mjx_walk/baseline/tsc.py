@@ -6,6 +6,7 @@
           fz >= f_min, |fx| <= mu fz                            (unilateral, friction pyramid)
           CoP within [heel + margin, toe - margin] of each stance foot
           |tau| <= tau_max
+          q + qdot h + qddot h^2 / 2 within the joint range (less a margin), for actuated joints
 
 ``M`` comes from ``mj_fullM``; ``h = qfrc_bias - qfrc_passive - qfrc_slope`` where
 ``qfrc_slope`` is the generalised force of the slope's extra gravity (the simulator adds it
@@ -42,6 +43,12 @@ class TSCConfig:
     reg_tau: float = 1e-5  # regulariser on tau (1/(N m)^2)
     reg_force: float = 1e-6  # regulariser on F (1/N^2)
     torque_limit: tuple[float, ...] = RobotSpec().torque_limits  # N m, actuator order
+    # Joint ranges: the simulator's limit constraints are forces the QP does not model (a
+    # stance ankle at its dorsiflexion stop took ~20 N of the planned push-off), so the QP keeps
+    # each actuated joint inside its range over the next limit_horizon seconds.
+    limit_horizon: float = 0.05  # s
+    limit_margin: float = 0.03  # rad
+    limit_qdd_max: float = 300.0  # rad/s^2: the most the bound may demand back into the range
 
 
 class Task(NamedTuple):
@@ -192,6 +199,20 @@ def solve(m: mujoco.MjModel, d: mujoco.MjData, tasks: list[Task], stance_bodies:
             g[zh], g[zt] = a_h, a_t
             g_rows.append(g[None])
             h_rows.append(np.zeros(1))
+    if cfg.limit_horizon > 0.0:
+        dofs = actuated_dofs(m)
+        jnt = m.dof_jntid[dofs]
+        lo, hi = m.jnt_range[jnt, 0] + cfg.limit_margin, m.jnt_range[jnt, 1] - cfg.limit_margin
+        hz = cfg.limit_horizon
+        q, qd = d.qpos[m.jnt_qposadr[jnt]], d.qvel[dofs]
+        a_lo = np.minimum(2.0 * (lo - q - qd * hz) / hz**2, cfg.limit_qdd_max)
+        a_hi = np.maximum(2.0 * (hi - q - qd * hz) / hz**2, -cfg.limit_qdd_max)
+        a_hi = np.maximum(a_hi, a_lo)  # never infeasible on its own
+        for s, rhs in ((1.0, a_hi), (-1.0, -a_lo)):
+            g = np.zeros((nu, nx))
+            g[np.arange(nu), dofs] = s
+            g_rows.append(g)
+            h_rows.append(rhs)
     g_in, h_in = np.vstack(g_rows), np.concatenate(h_rows)
     # Cost.
     p_mat = np.zeros((nx, nx))
