@@ -31,7 +31,10 @@ LEGACY_FORMATS = ("mjx_walk.policy/1",)
 # (tables over knots), the geometric fall check. Files without the key are version 1.
 CONTROLLER_VERSION = 2
 RUNNABLE_VERSIONS = (1, 2)  # version-1 files are converted (format 1 -> 2) on load
-CONTROLLERS = ("descriptive", "lipm")
+CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
+# A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
+# with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
+NEURAL_PREFIX = "mlp_"
 
 
 SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints" / "default.npz"
@@ -66,8 +69,10 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 
 def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = None,
-                controller: str = "descriptive") -> None:
-    """Validate and write a policy file atomically."""
+                controller: str = "descriptive",
+                extra: dict[str, np.ndarray] | None = None) -> None:
+    """Validate and write a policy file atomically. ``extra``: a neural policy's arrays (names
+    starting with :data:`NEURAL_PREFIX`), stored as they are."""
     errs = P.check(params)
     if errs:
         raise PolicyError("; ".join(errs))
@@ -78,6 +83,10 @@ def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = No
     m.update({k: v for k, v in (meta or {}).items()
               if k not in ("model_hash", "controller_version", "converted_from")})
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+    for k, v in (extra or {}).items():
+        if not k.startswith(NEURAL_PREFIX) or k in arrays:
+            raise PolicyError(f"extra array {k!r} must start with {NEURAL_PREFIX!r}")
+        arrays[k] = np.asarray(v)
     buf = io.BytesIO()
     np.savez(buf, format=np.array(FORMAT), controller=np.array(controller),
              meta_json=np.array(json.dumps(m, default=float)), **arrays)
@@ -123,6 +132,15 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
                               "their format-1 shapes")
         data = P.from_legacy(data)
         meta = dict(meta, converted_from=fmt)
+    neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
+    if controller == "descriptive+mlp":
+        from mjx_walk.residual import MLP
+
+        try:
+            MLP(neural)
+        except ValueError as e:
+            raise PolicyError(f"policy file {str(path)!r}: {e}") from None
+        meta = dict(meta, mlp=neural)
     errs = P.check(data)
     if errs:
         raise PolicyError(f"policy file {str(path)!r}: " + "; ".join(errs))
