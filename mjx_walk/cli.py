@@ -185,6 +185,10 @@ def _replay(a) -> dict:
     scn = _scenario_args(a)
     ter = _terrain_arg(a)
     params, meta, kind = _load(a.policy)  # neither imports MuJoCo
+    if kind == "descriptive+mlp" and a.controller == "descriptive":
+        a.controller = kind  # the file's MLP residual on top of its descriptive policy
+        if _varies([scn]):
+            raise UsageError("a descriptive+mlp policy runs without model/sensing variations")
     # MuJoCo reads MUJOCO_GL once, when first imported: choose before anything imports it.
     if outs["video"] and not _choose_gl(fallback_gif):
         outs["video"], outs["gif"] = None, fallback_gif
@@ -200,6 +204,10 @@ def _replay(a) -> dict:
             from mjx_walk.baseline.agent import LipmAgent
 
             agent = LipmAgent(runner.m)
+        elif a.controller == "descriptive+mlp":
+            from mjx_walk.residual import MLP, CpuAgent
+
+            agent = CpuAgent(params, MLP(meta["mlp"]))
         else:
             agent = cpu.Descriptive(params)
         render = None
@@ -232,7 +240,12 @@ def _replay(a) -> dict:
         from mjx_walk import rollout
 
         t0 = time.perf_counter()
-        summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]))
+        if a.controller == "descriptive+mlp":
+            from mjx_walk import env as walk_env
+
+            summary, acc, logs = walk_env.replay(params, meta["mlp"], scn, a.duration)
+        else:
+            summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]))
         result = metrics.to_json(summary, acc, scn, duration=a.duration, backend="mjx",
                                  controller=a.controller, policy=str(a.policy),
                                  wall_s=time.perf_counter() - t0)
@@ -516,6 +529,35 @@ def cmd_train_es(a) -> int:
     return 0
 
 
+def cmd_train_ppo(a) -> int:
+    from mjx_walk.optim import ppo
+
+    try:
+        cfg = ppo.resolve_config(a.config, quick=a.quick)
+        if a.base:
+            _load(a.base)  # checked here: exits 2 with one line if it is not a policy
+            cfg["base"] = str(Path(a.base).resolve())
+        if a.segments is not None:
+            if a.segments < 1:
+                raise UsageError("--segments must be >= 1")
+            cfg["segments"] = a.segments
+        ppo.validate(cfg)
+    except (ValueError, FileNotFoundError, json.JSONDecodeError) as e:
+        raise UsageError(f"--config: {e}") from None
+    if a.time_budget is not None:
+        _finite("time-budget", a.time_budget, 1.0, 1e7)
+    try:
+        r = ppo.train_ppo(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
+                          time_budget_s=a.time_budget)
+    except ValueError as e:
+        if str(e).startswith("--resume"):
+            raise UsageError(str(e)) from None
+        raise
+    print(json.dumps({k: r[k] for k in ("fitness_best", "fitness_first", "segments", "env_steps",
+                                        "wall_s")}))
+    return 0
+
+
 def cmd_train_ip(a) -> int:
     from mjx_walk.optim import ip_rl
 
@@ -682,6 +724,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_basin)
 
     for name, fn, hlp in (("train-es", cmd_train_es, "tune the policy by ES over a grid"),
+                          ("train-ppo", cmd_train_ppo,
+                           "PPO (Brax): an MLP residual over the descriptive controller"),
                           ("train-ip", cmd_train_ip, "learn the IP foot-placement policy")):
         p = sub.add_parser(name, help=hlp)
         p.add_argument("--config", default=None, help="preset name or JSON file")
@@ -691,6 +735,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--quick", action="store_true")
         p.add_argument("--base", default=None,
                        help="policy .npz to start from (default: the shipped policy)")
+        if name == "train-ppo":
+            p.add_argument("--segments", type=int, default=None,
+                           help="number of ppo.train segments (one checkpoint each)")
+            p.add_argument("--time-budget", type=float, default=None,
+                           help="stop after the segment that passes this many seconds")
         if name == "train-es":
             p.add_argument("--generations", type=int, default=None)
             p.add_argument("--refine-steps", type=int, default=0,

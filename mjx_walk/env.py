@@ -349,6 +349,45 @@ def grid_scenarios(speeds, slopes_deg, *, walking: bool = True, push_force: floa
                            walking=np.full(n, walking), seed=np.zeros(n, np.int64)), n)
 
 
+def replay(params: dict, mlp_arrays: dict, scn: Scenario, duration: float,
+           log_every: int = 5):
+    """One scenario with a ``descriptive+mlp`` policy (base ``params``, the file's ``mlp_*``
+    arrays) through MJX: ``(summary, acc, logs)`` as numpy, like :func:`mjx_walk.rollout.replay`
+    (same initial state, seed noise included)."""
+    mlp = residual.MLP(mlp_arrays)
+    cfg = default_config()
+    dt = cfg.ctrl_dt
+    n = int(round(duration / dt))
+    with cfg.unlocked():
+        cfg.episode_length = n
+        cfg.track_metrics = True
+        cfg.residual_scale = [float(x) for x in mlp.scale]
+    env = WalkEnv(cfg, params)
+    q, v = env.sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
+    pp = {"w": [(jnp.asarray(w, jnp.float32), jnp.asarray(b, jnp.float32))
+                for w, b in mlp.weights],
+          "mean": jnp.asarray(mlp.obs_mean, jnp.float32),
+          "std": jnp.asarray(mlp.obs_std, jnp.float32)}
+
+    @jax.jit
+    def run(pp, scn, q, v):
+        def body(s, _):
+            a = residual.mlp_forward(jnp, pp["w"], s.obs, mlp.activation, pp["mean"], pp["std"])
+            s2 = env.step(s, a)
+            return s2, (s.data.subtree_com[env.sim.mc.torso_body_id, 0],
+                        descriptors.observe(jnp, env.sim.mc, s.data).com_vel[0])
+
+        s, logs = jax.lax.scan(body, env.reset_to(scn, q, v), None, length=n)
+        summ = episode.summarize(jnp, s.info["acc"], s.info["scn"], env.sim.mc)
+        return summ, s.info["acc"], jax.tree_util.tree_map(lambda x: x[::log_every], logs)
+
+    summary, acc, (cx, vx) = run(pp, as_jax(scn), jnp.asarray(q[0]), jnp.asarray(v[0]))
+    summary = jax.tree_util.tree_map(np.asarray, summary)
+    acc = jax.tree_util.tree_map(np.asarray, acc)
+    cx = np.asarray(cx)
+    return summary, acc, rollout._Logs(dt * log_every * np.arange(len(cx)), cx, np.asarray(vx))
+
+
 def make_eval_fn(env: WalkEnv, n_steps: int | None = None):
     """``f(policy_params, scn_S, qpos_S, qvel_S) -> (returns (S,), final State)``, jitted: each
     scenario for ``n_steps`` control steps (default ``episode_length``) with the deterministic
@@ -388,4 +427,5 @@ def initial_states(env: WalkEnv, scn: Scenario) -> tuple[jax.Array, jax.Array]:
 
 
 __all__ = ["State", "WalkEnv", "as_jax", "default_config", "wrap_for_training", "make_eval_fn",
+           "replay",
            "grid_scenarios", "zero_policy", "initial_states"]

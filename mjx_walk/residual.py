@@ -207,9 +207,11 @@ class CpuAgent:
         cs, acc = episode.start(np, self.pc, mc, d, scn, duration)
         return cs, acc
 
-    def act(self, mc, cs, d, scn, dt):
+    def act(self, mc, cs, d, scn, dt, **kw):
+        """One control step (``kw``: the runner's variation arguments for
+        :func:`mjx_walk.episode.act`; the MLP itself reads the true descriptor state)."""
         obs = descriptors.observe(np, mc, d)
         x = features(np, obs, cs, self.pc, scn.speed, scn.slope, mc.leg_length, mc.total_mass)
-        a = self.mlp(x)
+        self.last_action = a = self.mlp(x)
         p = apply(np, self.pc, a, self.mlp.scale, self.lo, self.hi)
-        return episode.act(np, p, mc, cs, d, scn, dt)
+        return episode.act(np, p, mc, cs, d, scn, dt, **kw)
