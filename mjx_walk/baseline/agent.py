@@ -36,43 +36,47 @@ from mjx_walk.controller import Info
 class LipmConfig:
     """Baseline settings (SI units: m, s, rad; gains in 1/s^2 and 1/s)."""
 
-    com_height: float = 0.80  # m: LIPM CoM height z_c (straight-leg standing CoM ~ 0.878)
-    mpc: lipm.MPCConfig = lipm.MPCConfig()
-    qp: tsc.TSCConfig = tsc.TSCConfig()
+    # m: LIPM CoM height z_c (straight-leg stand ~ 0.878). At 0.80 the knees bent so far (~50
+    # deg) that the stance ankle reached its dorsiflexion stop, a force the QP does not model.
+    com_height: float = 0.86
+    # Tuned on the CPU runner by experiments/tune_baseline.py (the MPCConfig / TSCConfig class
+    # defaults stay the paper-form values the unit tests use).
+    mpc: lipm.MPCConfig = lipm.MPCConfig(step_time=0.35, r_step=1.92, q_pos=0.075, step_max=0.62)
+    qp: tsc.TSCConfig = tsc.TSCConfig(cop_margin=0.0092, limit_margin=0.047)
     settle_time: float = 0.5  # s: initial double support that lowers the CoM (rest start)
     walk_settle_time: float = 0.05  # s: the same from a walking start (the CoM keeps moving)
-    first_step_time: float = 0.3  # s: first step from a walking start (feet side by side)
+    first_step_time: float = 0.285  # s: first step from a walking start (feet side by side)
     settle_shift: float = 0.03  # m: CoM moved forward during the settle phase
-    early: float = 0.03  # s: touchdown accepted from T - early on (foot within 4 mm of floor)
+    early: float = 0.032  # s: touchdown accepted from T - early on (foot within 4 mm of floor)
     late: float = 0.12  # s: a step is forced to end at T + late without touchdown
     freeze: float = 0.06  # s: the foothold target is frozen this long before T
-    swing_height: float = 0.05  # m: swing-foot clearance
-    lift: float = 0.15  # fraction of T spent lifting the swing foot
-    descend: float = 0.35  # fraction of T spent lowering it
+    swing_height: float = 0.063  # m: swing-foot clearance
+    lift: float = 0.08  # fraction of T spent lifting the swing foot
+    descend: float = 0.298  # fraction of T spent lowering it
     settle: float = 0.05  # fraction of T before the end by which the foot is over its target
     swing_down: float = 0.0  # m: the swing target ends this far below the floor at T
-    land_speed: float = 0.15  # m/s: the swing target keeps descending after T (late touchdown)
+    land_speed: float = 0.088  # m/s: the swing target keeps descending after T (late touchdown)
     # The descent ends at T with the foot still moving down at land_speed (a cubic that starts
     # at rest), not easing in: an eased-in foot hovers within the contact threshold for ~30 ms,
     # so touchdowns came early and the MPC, which plans for a touchdown at T, misjudged every
     # step (1 cm of CoM travel ~ 0.08 m/s of speed).
     land_moving: bool = True
-    kp_com_x: float = 5.0
-    kd_com_x: float = 3.0
-    kp_com_z: float = 150.0
-    kd_com_z: float = 25.0
-    kp_pitch: float = 80.0
+    kp_com_x: float = 7.17
+    kd_com_x: float = 0.0
+    kp_com_z: float = 186.7
+    kd_com_z: float = 11.7
+    kp_pitch: float = 71.9
     kd_pitch: float = 18.0
-    kp_swing: float = 300.0
+    kp_swing: float = 516.7
     kd_swing: float = 35.0
     kp_posture: float = 20.0
     kd_posture: float = 9.0
     w_com: float = 10.0
-    w_pitch: float = 0.5
-    w_swing: float = 3.0  # swing ankle x
-    w_swing_z: float = 5.0  # swing ankle height and foot pitch
+    w_pitch: float = 1.851
+    w_swing: float = 0.5  # swing ankle x
+    w_swing_z: float = 4.489  # swing ankle height and foot pitch
     w_posture: float = 1e-3
-    dist_gain: float = 0.3  # per-step filter gain of the LIPM-error estimate (0 = plain MPC)
+    dist_gain: float = 0.487  # per-step filter gain of the LIPM-error estimate (0 = plain MPC)
     knee_nominal: float = 0.6  # rad: posture-task knee angle (null space only)
     # Step time T(v) = clip(step_time + step_time_slope (v - 0.65), min, max): a fixed T would
     # need 0.45 m steps at 1 m/s; humans shorten T as they speed up.
@@ -83,8 +87,11 @@ class LipmConfig:
     # v_step) per step. The LIPM misses what swing-leg momentum and landing timing do to the
     # CoM, and its foot placement is so sensitive (1 cm ~ 0.08 m/s) that the offset-free
     # estimate alone leaves a steady speed error.
-    speed_ki: float = 0.3
+    speed_ki: float = 0.719
     speed_corr_max: float = 0.5  # fraction of v_des that the correction may add or remove
+    # The planner's command ramps from the starting speed to v_des at this rate: from rest,
+    # a 1 m/s command at once asks the LIPM for footholds the legs cannot reach in one step.
+    accel_max: float = 0.5286  # m/s^2
 
 
 @dataclasses.dataclass
@@ -235,7 +242,9 @@ class LipmAgent:
     def act(self, mc: robot.ModelConsts, st: LipmState, d: mujoco.MjData, scn, dt: float):
         """One control step: (obs, ctrl (6,) N m, state, Info)."""
         cfg, m = self.cfg, self.m
-        slope, v_des = float(scn.slope), float(scn.speed)
+        slope, v_goal = float(scn.slope), float(scn.speed)
+        ramp = st.v0 + cfg.accel_max * max(st.t - st.settle_time, 0.0)
+        v_des = min(v_goal, ramp)
         mujoco.mj_forward(m, d)
         obs = desc.observe(np, mc, d)
         touchdown = False

@@ -19,7 +19,7 @@ Foot placement (no double support, fixed step time T, no pre-defined footholds):
 step length ``v_des T`` so that the step regulariser does not bias the gait towards standing
 still. ``S*`` is the touchdown state of the periodic LIPM gait of mean speed ``v_des``
 (:func:`nominal_touchdown_velocity`); by default only its velocity is weighted (``q_pos = 0``).
-The QP is solved with OSQP through :mod:`qpsolvers`. Units: m, s, m/s.
+The QP is solved with OSQP (:func:`mjx_walk.baseline.qp.solve`). Units: m, s, m/s.
 """
 
 from __future__ import annotations
@@ -27,9 +27,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import qpsolvers
-import scipy.sparse
 
+from mjx_walk.baseline import qp
 from mjx_walk.model import RobotSpec
 
 G = RobotSpec().gravity
@@ -136,9 +135,12 @@ def plan_footholds(s0: np.ndarray, p0: float, t_rem: float, v_des: float, w: flo
     # step_min <= D p - dvec <= step_max
     gin = np.vstack([dmat, -dmat])
     hin = np.concatenate([cfg.step_max + dvec, -(cfg.step_min + dvec)])
-    csc = scipy.sparse.csc_matrix  # OSQP's native format (no conversion warning per solve)
-    sol = qpsolvers.solve_qp(csc(2.0 * hess), 2.0 * lin, csc(gin), hin, solver="osqp",
-                             eps_abs=1e-9, eps_rel=1e-9, polish=False, verbose=False)
+    try:  # the unconstrained optimum is the QP's when it meets the bounds (most steps)
+        sol = np.linalg.solve(hess, -lin)
+    except np.linalg.LinAlgError:  # r_step = 0 and a singular prediction: let OSQP decide
+        sol = np.full(n, np.inf)
+    if not np.all(gin @ sol <= hin):
+        sol = qp.solve(2.0 * hess, 2.0 * lin, gin, hin, eps_abs=1e-9, eps_rel=1e-9)
     if sol is None:  # infeasible cannot happen (bounds only); numerical failure: hold the gait
         sol = p0 + length * (np.arange(n) + 1.0)
     return np.asarray(sol, dtype=np.float64)

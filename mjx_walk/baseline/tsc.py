@@ -14,7 +14,7 @@ through ``xfrc_applied``, :func:`mjx_walk.scenario.extra_gravity_force`). ``F`` 
 ground forces (N) at the heel and toe contact points of each stance foot (sagittal plane: world
 x and z rows of ``mj_jac``). ``a_t = a_ref + Kp (r_ref - r) + Kd (rdot_ref - rdot)`` is the PD
 task dynamics built by the caller (:mod:`mjx_walk.baseline.agent`). Solved with OSQP
-(:mod:`qpsolvers`).
+(:func:`mjx_walk.baseline.qp.solve`).
 """
 
 from __future__ import annotations
@@ -24,9 +24,8 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
-import qpsolvers
-import scipy.sparse
 
+from mjx_walk.baseline import qp
 from mjx_walk.model import RobotSpec
 from mjx_walk.scenario import extra_gravity_force
 
@@ -224,11 +223,8 @@ def solve(m: mujoco.MjModel, d: mujoco.MjData, tasks: list[Task], stance_bodies:
     p_mat[iq, iq] += cfg.reg_qdd * np.eye(nv)
     p_mat[it, it] += cfg.reg_tau * np.eye(nu)
     p_mat[ifr, ifr] += cfg.reg_force * np.eye(nf)
-    csc = scipy.sparse.csc_matrix  # OSQP's native format (no conversion warning per solve)
-    x = qpsolvers.solve_qp(csc(2.0 * p_mat), 2.0 * q_vec, csc(g_in), h_in, csc(a_eq), b_eq,
-                           solver="osqp",
-                           eps_abs=1e-6, eps_rel=1e-6, max_iter=8000, polish=True,
-                           verbose=False)
+    x = qp.solve(2.0 * p_mat, 2.0 * q_vec, g_in, h_in, a_eq, b_eq, eps_abs=1e-6, eps_rel=1e-6,
+                 max_iter=8000, polish=True)
     ok = x is not None and bool(np.all(np.isfinite(x)))
     if not ok:
         x = np.zeros(nx)
