@@ -10,10 +10,12 @@
     python experiments/robustness.py [--policy checkpoints/default.npz] [--out experiments/results]
         [--only basins,variations,long,terrain] [--reuse] [--workers 2]
 
-Each section is saved as soon as it finishes under ``OUT/robustness_parts/`` (``--reuse`` keeps
-the saved ones), then ``OUT/robustness.json`` ({machine, policy, sections...}), ``robustness.md``
-and figures ``robustness_basins.png``, ``robustness_variations.png``, ``robustness_long.png``
-are (re)written from all saved parts. Every grid section calls ``mjx-walk grid --backend cpu``.
+Each section is saved as soon as it finishes under ``OUT/robustness_parts/`` (a local cache,
+not committed; ``--reuse`` keeps the saved sections, from there or from
+``OUT/robustness.json``), then ``OUT/robustness.json`` ({machine, policy, sections...}),
+``robustness.md`` and figures ``robustness_basins.png``, ``robustness_variations.png``,
+``robustness_long.png`` are (re)written from all saved sections. Every grid section calls
+``mjx-walk grid --backend cpu``.
 """
 
 from __future__ import annotations
@@ -159,6 +161,8 @@ def section_terrain(policy: str, workers: int) -> dict:
     return {"terrain": out}
 
 
+SECTION_KEYS = {"basins": "basins", "variations": "variations", "long": "long",
+                "terrain": "terrain"}
 SECTIONS = {"basins": section_basins, "variations": section_variations, "long": section_long,
             "terrain": section_terrain}
 
@@ -304,21 +308,26 @@ def main() -> None:
     parts = out / "robustness_parts"
     parts.mkdir(parents=True, exist_ok=True)
     policy = os.path.relpath(a.policy, ROOT) if Path(a.policy).is_absolute() else a.policy
+    # Saved sections: the parts of this machine's runs, else the committed report's.
+    old_f = out / "robustness.json"
+    old = json.loads(old_f.read_text()) if a.reuse and old_f.exists() else {}
     for name in a.only.split(","):
         f = parts / f"{name}.json"
-        if a.reuse and f.exists():
+        if a.reuse and (f.exists() or old.get(SECTION_KEYS[name])):
             continue
         print(f"section {name}", flush=True)
         t0 = time.perf_counter()
         res = SECTIONS[name](policy, a.workers)
         res["section_wall_s"] = time.perf_counter() - t0
         atomic_write_text(f, json.dumps(res, indent=1))
-    data = {"policy": policy, "machine": machine()}
+    data = {"policy": policy, "machine": old.get("machine") or machine()}
     for name in SECTIONS:
         f = parts / f"{name}.json"
         if f.exists():
             data.update({k: v for k, v in json.loads(f.read_text()).items()
                          if k != "section_wall_s"})
+        elif old.get(SECTION_KEYS[name]):
+            data[SECTION_KEYS[name]] = old[SECTION_KEYS[name]]
     atomic_write_text(out / "robustness.json", json.dumps(data, indent=1))
     write_figures(out, data)
     write_report(out, data)

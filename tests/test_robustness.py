@@ -103,14 +103,18 @@ def test_mjx_variations_match_cpu(runner, policy):
     from mjx_walk import rollout
 
     cells = [scenario.make(0.65, 0, None, "walking", 0, mass_scale=1.15, friction=0.6),
-             scenario.make(0.65, 0, None, "walking", 1, mass_scale=0.85, obs_noise=0.02)]
+             scenario.make(0.65, 0, None, "walking", 1, mass_scale=0.85, obs_noise=0.02),
+             scenario.make(0.65, 0, None, "walking", 0, delay_ms=8),
+             scenario.make(0.65, 0, None, "walking", 0)]
     res = rollout.evaluate({k: v[None] for k, v in policy.items()}, scenario.stack(cells), 1.0,
                            vary=True)
+    dist = [float(res["distance"][0, i]) for i in range(len(cells))]
     for i, c in enumerate(cells):
         out, _, _ = runner.run(policy, c, 1.0)
-        assert float(res["distance"][0, i]) == pytest.approx(out["distance"], abs=1e-4)
+        # the delayed loop is unstable (float32 vs float64 differences grow), hence 1e-3 there
+        assert dist[i] == pytest.approx(out["distance"], abs=1e-3 if i == 2 else 1e-4), i
         assert int(res["steps"][0, i]) == out["steps"]
-    assert abs(float(res["distance"][0, 0]) - float(res["distance"][0, 1])) > 1e-4
+    assert min(abs(dist[3] - d) for d in dist[:3]) > 1e-4  # every variation changed the run
 
 
 def test_replay_json_records_variation(tmp_path):
