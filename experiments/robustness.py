@@ -258,6 +258,19 @@ def write_report(out: Path, data: dict) -> None:
                "without a fall.", ""]
     else:
         md += ["## Step terrain", "", "Not measured in this report.", ""]
+    md += ["## What this does not measure", "",
+           "- Step terrain runs in plain MuJoCo only: `--terrain` on `--backend mjx` exits 2 "
+           "(per-environment ground geometry in one compiled MJX batch is not built).",
+           "- The actuation delay is applied in whole 4 ms control periods (`--delay-ms` is "
+           "rounded), on top of the 2 ms by which both runners' kinematics already lag.",
+           "- `ip_viable` is a level-ground point-mass model with an instantaneous push at the "
+           "push's midpoint, mapped onto the IP's own steady step; it ignores double support, "
+           "ankle torque and a backward step, which is where it disagrees with the robot.",
+           "- The shipped policy was not retuned for this report; its last ES stage "
+           "(`experiments/results/cpu_campaign/stage3_config.json`) saw one 8 N s forward push "
+           "(40 N x 0.2 s at 4 s, every second seed), no backward push and no model or sensing "
+           "randomisation.",
+           ""]
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
 
 
