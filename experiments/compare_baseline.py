@@ -215,9 +215,17 @@ def plot(rows: list[dict], c: dict, path: Path) -> None:
     plt.close(fig)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad flags exit 2 with one line on stderr (argparse alone prints the usage too)."""
+
+    def error(self, message: str):  # noqa: D102
+        print(f"compare_baseline: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse flags, evaluate every cell (``--workers`` processes) and write JSON, Markdown, PNG."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = _Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="experiments/results/descriptive_vs_prescriptive",
                     help="output path without suffix")
     ap.add_argument("--speeds", help="comma-separated speeds (m/s)")

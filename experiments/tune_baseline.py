@@ -94,9 +94,17 @@ def fitness(x: dict, runner, duration: float, stop_above: float = np.inf) -> tup
     return f, res
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad flags exit 2 with one line on stderr (argparse alone prints the usage too)."""
+
+    def error(self, message: str):  # noqa: D102
+        print(f"tune_baseline: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the search; see the module docstring."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = _Parser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="runs/lipm_tune")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--iters", type=int, default=200)

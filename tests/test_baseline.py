@@ -132,5 +132,8 @@ def test_compare_script_bad_input_exits_2(capsys: pytest.CaptureFixture) -> None
     assert mod.main(["--speeds", "0,0.65"]) == 2
     assert mod.main(["--speeds", "0.4,nan"]) == 2
     assert mod.main(["--controllers", "lipm,ppo"]) == 2
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--workers", "two"])
+    assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and all(line.startswith("compare_baseline:") for line in err)
+    assert len(err) == 4 and all(line.startswith("compare_baseline:") for line in err)
