@@ -70,7 +70,7 @@ def default_config() -> config_dict.ConfigDict:
         reward_config=config_dict.create(
             scales=config_dict.create(alive=1.0, speed=1.0, knee=-2.0, power=-0.3,
                                       action=-0.1, fall=-5.0),
-            speed_sigma=0.15,
+            speed_sigma=0.4,  # m/s: wide enough that a 0.3 m/s error still has a gradient
         ),
         track_metrics=False,
     )

@@ -33,8 +33,9 @@ from mjx_walk import params as P
 
 RESIDUAL_NAMES: tuple[str, ...] = ("torso", "st_knee", "sw_knee", "vel_bias")
 ACTION_SIZE = len(RESIDUAL_NAMES)
-# Largest residual per action unit (rad, rad, rad, N m): small against the ES policy's values.
-DEFAULT_SCALE: tuple[float, ...] = (0.08, 0.12, 0.12, 8.0)
+# Largest residual per action unit (rad, rad, rad, N m): a fraction of each target's range
+# (torso -0.3..0.5 rad, knees 0..0.5 / 0..0.9 rad, the ankle's centre-of-pressure clip -44..12 N m).
+DEFAULT_SCALE: tuple[float, ...] = (0.15, 0.15, 0.15, 15.0)
 FEATURES: tuple[str, ...] = ("theta", "theta_dot", "d_energy", "d_momentum", "t_step",
                              "mid_done", "v_des", "slope")
 OBS_SIZE = len(FEATURES)

@@ -57,21 +57,22 @@ PRESETS: dict[str, dict] = {
         "eval": {"speeds": list(P.SPEED_KNOTS), "slopes_deg": [-10.0, -5.0, 0.0, 5.0, 10.0],
                  "push_force": [0.0], "push_start": 2.0, "push_duration": 0.2},
     },
-    # A few minutes on a 2-core CPU: the weaker hand-set policy where it walks too fast (slow
-    # commands downhill), so learning to brake to the commanded speed shows quickly.
+    # A few minutes on a 2-core CPU: the weaker hand-set policy where it walks much too fast
+    # (slow commands, 10 deg downhill: 0.72 and 0.83 m/s for 0.4 and 0.6), so learning to brake
+    # to the commanded speed shows quickly.
     "quick": {
         "base": "default",
-        "env": {"episode_length": 600, "action_repeat": 4, "speeds": [0.4, 0.6, 0.8],
-                "slopes_deg": [-10.0, -5.0], "push_prob": 0.0, "push_force": [20.0, 60.0],
+        "env": {"episode_length": 600, "action_repeat": 16, "speeds": [0.4, 0.6],
+                "slopes_deg": [-10.0], "push_prob": 0.0, "push_force": [20.0, 60.0],
                 "init_noise": 0.01},
-        "segments": 6,
+        "segments": 5,
         "timesteps_per_segment": 65_536,
-        "ppo": {"num_envs": 32, "batch_size": 64, "num_minibatches": 4, "unroll_length": 16,
-                "num_updates_per_batch": 8, "learning_rate": 3e-4, "entropy_cost": 1e-3,
-                "discounting": 0.98, "reward_scaling": 1.0, "clipping_epsilon": 0.2,
+        "ppo": {"num_envs": 32, "batch_size": 32, "num_minibatches": 4, "unroll_length": 8,
+                "num_updates_per_batch": 8, "learning_rate": 1e-3, "entropy_cost": 1e-3,
+                "discounting": 0.95, "reward_scaling": 1.0, "clipping_epsilon": 0.2,
                 "gae_lambda": 0.95, "max_grad_norm": 1.0, "normalize_observations": True,
-                "policy_hidden": [32, 32], "value_hidden": [64, 64], "init_noise_std": 0.3},
-        "eval": {"speeds": [0.4, 0.6, 0.8], "slopes_deg": [-10.0, -5.0], "push_force": [0.0],
+                "policy_hidden": [32, 32], "value_hidden": [64, 64], "init_noise_std": 0.5},
+        "eval": {"speeds": [0.4, 0.6], "slopes_deg": [-10.0], "push_force": [0.0],
                  "push_start": 2.0, "push_duration": 0.2},
     },
 }

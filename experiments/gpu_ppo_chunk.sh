@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# One chunk of the PPO grid run (train-ppo --config grid) on the GPU machine, from the repo root:
+#   experiments/gpu_ppo_chunk.sh BUDGET_S
+# Carry .whl (../shared/tools/device-wheels.sh) and, after the first chunk, runs/ppo_grid.tgz
+# (the previous chunk's $OUT/run.tgz). Back in $OUT: run.tgz (carry it into the next chunk),
+# policy.npz, metrics.csv, config.json, machine.txt.
+set -u
+budget=${1:-420}
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+  --target .site .whl/*.whl && export PYTHONPATH=$PWD/.site:$PWD || exit 1
+export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
+{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; nproc;
+  python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"; } \
+  > "$OUT/machine.txt" 2>&1
+mkdir -p runs
+[ -f runs/ppo_grid.tgz ] && tar -xzf runs/ppo_grid.tgz -C runs
+python3 -m mjx_walk.cli train-ppo --config grid --out runs/ppo_grid --resume \
+  --time-budget "$budget" 2>&1 | tr '\r' '\n' | grep -v -i warp | tail -5
+tar -czf "$OUT/run.tgz" --exclude=.checkpoint_partial -C runs ppo_grid
+cp runs/ppo_grid/{policy.npz,metrics.csv,config.json} "$OUT/" 2>/dev/null
+tail -3 runs/ppo_grid/metrics.csv
