@@ -39,6 +39,10 @@ class LipmConfig:
     # m: LIPM CoM height z_c (straight-leg stand ~ 0.878). At 0.80 the knees bent so far (~50
     # deg) that the stance ankle reached its dorsiflexion stop, a force the QP does not model.
     com_height: float = 0.86
+    # m per rad of downhill slope taken off z_c: downhill the stance leg must absorb the descent,
+    # and at 0.86 m its knee ran out of travel at -10 deg (the descriptive policy's posture is a
+    # table over slope knots for the same reason).
+    com_height_downhill: float = 0.23
     # Tuned on the CPU runner by experiments/tune_baseline.py (the MPCConfig / TSCConfig class
     # defaults stay the paper-form values the unit tests use).
     mpc: lipm.MPCConfig = lipm.MPCConfig(step_time=0.35, r_step=1.92, q_pos=0.075, step_max=0.62)
@@ -138,7 +142,8 @@ class LipmAgent:
     def __init__(self, mj_model: mujoco.MjModel, config: LipmConfig | None = None):
         self.m = mj_model
         self.cfg = config or LipmConfig()
-        self.w = lipm.omega(self.cfg.com_height)
+        self.z_c = self.cfg.com_height
+        self.w = lipm.omega(self.z_c)
         self.mc = robot.model_consts(mj_model)
         self.torso = self.mc.torso_body_id
         self.dofs = tsc.actuated_dofs(mj_model)
@@ -228,6 +233,8 @@ class LipmAgent:
         """Initial agent state and metric accumulators (``d`` after forward kinematics)."""
         mujoco.mj_forward(self.m, d)
         slope = float(scn.slope)
+        self.z_c = self.cfg.com_height - self.cfg.com_height_downhill * max(-slope, 0.0)
+        self.w = lipm.omega(self.z_c)
         pos, vel, _, _ = self._com(d, slope)
         walking = bool(scn.walking)
         st = LipmState(com0=pos, dist=np.zeros(2),
@@ -273,7 +280,7 @@ class LipmAgent:
             shift = 0.0 if st.v0 > 0.0 else cfg.settle_shift
             f_ref = st.com0[0] + st.v0 * st.t + shift * a
             fd_ref, fdd_ref = st.v0 + shift * ad / dur, shift * add / dur**2
-            u_goal = cfg.com_height + np.tan(slope) * f_ref
+            u_goal = self.z_c + np.tan(slope) * f_ref
             u_ref = st.com0[1] + (u_goal - st.com0[1]) * a
             ud_ref = (u_goal - st.com0[1]) * ad / dur
             udd_ref = (u_goal - st.com0[1]) * add / dur**2
@@ -283,7 +290,7 @@ class LipmAgent:
             ref = lipm.lipm_propagate(st.s_start, p0, st.t_step, self.w)
             f_ref, fd_ref = ref
             fdd_ref = self.w**2 * (f_ref - p0)
-            u_ref = cfg.com_height + np.tan(slope) * pos[0]
+            u_ref = self.z_c + np.tan(slope) * pos[0]
             ud_ref, udd_ref = np.tan(slope) * vel[0], 0.0
             stance_bodies = [st.stance]
         acc_f = fdd_ref + cfg.kp_com_x * (f_ref - pos[0]) + cfg.kd_com_x * (fd_ref - vel[0])
