@@ -1,9 +1,13 @@
-"""The ``.npz`` policy format (``mjx_walk.policy/2``): save atomically, load and validate.
+"""The ``.npz`` policy format (``mjx_walk.policy/1``, interface.md): save atomically, load and
+validate.
 
-Format 2 (local control): posture policies are tables over speed x slope knots and gains are
-scheduled over speed (:mod:`mjx_walk.params`). Format-1 files (policies linear in
+The container is interface.md's (``format``, ``controller``, named parameter arrays,
+``meta_json``); what the parameters mean is pinned by ``meta_json``'s ``controller_version``.
+Version 2 (local control): posture policies are tables over speed x slope knots and gains are
+scheduled over speed (:mod:`mjx_walk.params`). Version-1 files (policies linear in
 ``[1, v, sigma, v^2, v sigma]``, scalar gains) still load: they are sampled at the knots
 (:func:`mjx_walk.params.from_legacy`), exact on the knots and interpolated between them.
+Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
 ``controller``, one array per parameter of :mod:`mjx_walk.params` and ``meta_json`` (a JSON
@@ -25,12 +29,12 @@ import numpy as np
 
 from mjx_walk import params as P
 
-FORMAT = "mjx_walk.policy/2"
-LEGACY_FORMATS = ("mjx_walk.policy/1",)
+FORMAT = "mjx_walk.policy/1"
+FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for one day
 # Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
 # (tables over knots), the geometric fall check. Files without the key are version 1.
 CONTROLLER_VERSION = 2
-RUNNABLE_VERSIONS = (1, 2)  # version-1 files are converted (format 1 -> 2) on load
+RUNNABLE_VERSIONS = (1, 2)  # version-1 parameters are converted (polynomials -> tables) on load
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -107,7 +111,7 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         if key not in data:
             raise PolicyError(f"policy file {str(path)!r} lacks '{key}'")
     fmt = str(data.pop("format"))
-    if fmt != FORMAT and fmt not in LEGACY_FORMATS:
+    if fmt != FORMAT and fmt not in FORMAT_ALIASES:
         raise PolicyError(f"policy file {str(path)!r} has format {fmt!r}, expected {FORMAT!r}")
     controller = str(data.pop("controller"))
     if controller not in CONTROLLERS:
@@ -124,14 +128,14 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         raise PolicyError(
             f"policy file {str(path)!r} was made for controller_version {ver} on model "
             f"{mh}; this code runs controller_version {RUNNABLE_VERSIONS} on model {model_hash()}")
-    if fmt in LEGACY_FORMATS:
+    if ver == 1 and controller == "descriptive":
         old = P.legacy_shapes()
         bad = [k for k in data if k in old and np.shape(data[k]) != old[k]]
         if bad:
-            raise PolicyError(f"policy file {str(path)!r} ({fmt}): parameters {bad} do not have "
-                              "their format-1 shapes")
+            raise PolicyError(f"policy file {str(path)!r} (controller_version 1): parameters "
+                              f"{bad} do not have their version-1 shapes")
         data = P.from_legacy(data)
-        meta = dict(meta, converted_from=fmt)
+        meta = dict(meta, converted_from="controller_version 1")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
     if controller == "descriptive+mlp":
         from mjx_walk.residual import MLP

@@ -12,10 +12,23 @@ def test_round_trip(tmp_path, default_params):
     path = tmp_path / "p.npz"
     policy_io.save_policy(path, default_params, {"optimiser": "test", "seed": 3})
     with np.load(path, allow_pickle=False) as z:
-        assert str(z["format"]) == "mjx_walk.policy/2" == policy_io.FORMAT
+        assert str(z["format"]) == "mjx_walk.policy/1" == policy_io.FORMAT
         assert str(z["controller"]) == "descriptive"
     params, meta, kind = policy_io.load_policy(path)
     assert kind == "descriptive" and meta["seed"] == 3 and "model_hash" in meta
+    for k in P.NAMES:
+        np.testing.assert_array_equal(params[k], default_params[k])
+
+
+def test_alias_format_loads(tmp_path, default_params):
+    """Files written as ``mjx_walk.policy/2`` (the same container) load unchanged."""
+    path = tmp_path / "p2.npz"
+    policy_io.save_policy(path, default_params, {"seed": 1})
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    _write(path, dict(arrays, format=np.array("mjx_walk.policy/2")))
+    params, meta, _ = policy_io.load_policy(path)
+    assert "converted_from" not in meta
     for k in P.NAMES:
         np.testing.assert_array_equal(params[k], default_params[k])
 
@@ -35,7 +48,7 @@ def test_format_1_file_loads_exactly_on_the_knots(tmp_path):
     _write(path, dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
                       meta_json=np.array("{}"), **old))
     params, meta, _ = policy_io.load_policy(path)
-    assert meta["converted_from"] == "mjx_walk.policy/1"
+    assert meta["converted_from"] == "controller_version 1"
     for i, v in enumerate(P.SPEED_KNOTS):
         for j, s in enumerate(np.deg2rad(P.SLOPE_KNOTS_DEG)):
             phi = P.legacy_features(np, np.float64(v), np.float64(s))
@@ -46,13 +59,13 @@ def test_format_1_file_loads_exactly_on_the_knots(tmp_path):
     # a format-1 file with format-2 shapes is refused, naming the entries
     _write(path, dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
                       meta_json=np.array("{}"), **P.default_params()))
-    with pytest.raises(policy_io.PolicyError, match="format-1 shapes"):
+    with pytest.raises(policy_io.PolicyError, match="version-1 shapes"):
         policy_io.load_policy(path)
 
 
 def _good(default_params):
     return dict(format=np.array(policy_io.FORMAT), controller=np.array("descriptive"),
-                meta_json=np.array(json.dumps({})), **default_params)
+                meta_json=np.array(json.dumps({"controller_version": 2})), **default_params)
 
 
 @pytest.mark.parametrize("mutate,msg", [
