@@ -32,6 +32,14 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+CAVEATS = [
+    "Caveats: speed error, stance knee and CoT are means over the cells each method walked (not "
+    "the same cells). PPO's policy is its best segment by evaluation return on these same cells "
+    "(optimistic: its per-segment returns are in runs/compare_ppo_es/ppo/metrics.csv and swing "
+    "widely); ES's best candidate is chosen by its training fitness on the same cells (2 seeds, "
+    "one pushed). Wall times include compiling (PPO: about 4 min of its 615 s) on a CPU shared "
+    "with two other jobs. es_shipped's cost is only the last stage of its campaign.",
+]
 RESULTS = ROOT / "experiments" / "results"
 
 
@@ -194,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
                      f"{r['env_steps']:,} | {r['wall_s']:.0f} | {r['speed_error']:.3f} | "
                      f"{r['stance_knee_deg']:.1f} | {r['cost_of_transport']:.3f} | "
                      f"{r['eval_return']:.3f} |")
-    lines += ["", *[f"- **{r['method']}**: {r['note']}" for r in rows], ""]
+    lines += ["", *[f"- **{r['method']}**: {r['note']}" for r in rows], "", *CAVEATS, ""]
     policy_io.atomic_write_text(base_out.with_suffix(".md"), "\n".join(lines))
     return 0
 
