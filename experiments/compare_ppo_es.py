@@ -119,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg_p["segments"] = a.ppo_segments
     cfg_p["timesteps_per_segment"] = a.ppo_steps
     cfg_p["ppo"]["num_envs"] = a.num_envs
+    cfg_p["ppo"]["batch_size"] = a.num_envs  # batch x minibatches must be a multiple of it
     cfg_p["eval"].update(speeds=speeds, slopes_deg=slopes, push_force=[0.0])
     ppo.validate(cfg_p)
     base = ppo.base_params(cfg_p)
