@@ -84,6 +84,39 @@ def evaluate(cfg_ppo: dict, base: dict, weights: dict | None) -> dict:
     return row
 
 
+def train_rows(a, cfg_p: dict, base: dict, speeds: list, slopes: list, runs: Path, add) -> None:
+    """Train ES and PPO from ``base`` on the grid (resumable run folders) and add their rows."""
+    from mjx_walk import policy_io
+    from mjx_walk.optim import es, ppo
+    from mjx_walk.residual import MLP
+
+    cfg_e = es.resolve_config("quick")
+    cfg_e.update(speeds=speeds, slopes_deg=slopes, generations=a.es_generations,
+                 popsize=a.es_popsize, duration=a.eval_s, seeds=2, push_force=[0.0, 60.0],
+                 push_start=2.0, start=["walking", "walking"])
+    t0 = time.perf_counter()
+    r_es = es.train_es(runs / "es", config=cfg_e, seed=0, resume=True, progress=False,
+                       base=base, time_budget_s=a.time_budget)
+    wall_es = r_es["wall_s"] if r_es["wall_s"] else time.perf_counter() - t0
+    add("es", f"evosax CMA-ES, {r_es['generations']} generations x {a.es_popsize} candidates "
+        f"on the grid (2 seeds per cell, one pushed), from {a.base}",
+        evaluate(cfg_p, r_es["params"], None), r_es["env_steps"] // 2, r_es["env_steps"],
+        wall_es)
+
+    # --- PPO on the grid ----------------------------------------------------------------------
+    r_p = ppo.train_ppo(runs / "ppo", config=cfg_p, seed=0, resume=True, progress=False,
+                        time_budget_s=a.time_budget)
+    pb, pm, _ = policy_io.load_policy(runs / "ppo" / "policy.npz")
+    mlp = MLP(pm["mlp"])
+    w = {"w": mlp.weights, "mean": mlp.obs_mean, "std": mlp.obs_std}
+    w = {"w": [(x.astype(np.float32), y.astype(np.float32)) for x, y in w["w"]],
+         "mean": w["mean"].astype(np.float32), "std": w["std"].astype(np.float32)}
+    add("ppo", f"brax PPO, residual MLP {cfg_p['ppo']['policy_hidden']} over {a.base}, "
+        f"{r_p['segments']} segments, best segment by eval return",
+        evaluate(cfg_p, pb, w), r_p["env_steps"], 2 * r_p["env_steps"],
+        float(r_p["rows"][-1]["wall_s"]))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speeds", default="0.6,1.0,1.4,1.8", help="comma list, m/s")
@@ -98,13 +131,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", default=str(ROOT / "runs" / "compare_ppo_es"))
     ap.add_argument("--shipped", action="store_true", help="add the shipped ES policy's row")
     ap.add_argument("--ppo-run", default=None, help="add a finished train-ppo run's row")
+    ap.add_argument("--no-train", action="store_true",
+                    help="skip the es and ppo training rows (e.g. to evaluate a GPU --ppo-run)")
     ap.add_argument("--time-budget", type=float, default=None, help="per training call, s")
     ap.add_argument("--out", default=str(RESULTS / "ppo_vs_es"))
     a = ap.parse_args(argv)
 
     from mjx_walk import params as P
     from mjx_walk import policy_io
-    from mjx_walk.optim import es, ppo
+    from mjx_walk.optim import ppo
 
     speeds = [float(x) for x in a.speeds.split(",")]
     slopes = [float(x) for x in a.slopes.split(",")]
@@ -138,35 +173,10 @@ def main(argv: list[str] | None = None) -> int:
     add("base", f"the starting policy ({a.base}), untuned", evaluate(cfg_p, base, None), 0, 0,
         0.0)
 
-    # --- ES on the grid -----------------------------------------------------------------------
-    cfg_e = es.resolve_config("quick")
-    cfg_e.update(speeds=speeds, slopes_deg=slopes, generations=a.es_generations,
-                 popsize=a.es_popsize, duration=a.eval_s, seeds=2, push_force=[0.0, 60.0],
-                 push_start=2.0, start=["walking", "walking"])
-    t0 = time.perf_counter()
-    r_es = es.train_es(runs / "es", config=cfg_e, seed=0, resume=True, progress=False,
-                       base=base, time_budget_s=a.time_budget)
-    wall_es = r_es["wall_s"] if r_es["wall_s"] else time.perf_counter() - t0
-    add("es", f"evosax CMA-ES, {r_es['generations']} generations x {a.es_popsize} candidates "
-        f"on the grid (2 seeds per cell, one pushed), from {a.base}",
-        evaluate(cfg_p, r_es["params"], None), r_es["env_steps"] // 2, r_es["env_steps"],
-        wall_es)
-
-    # --- PPO on the grid ----------------------------------------------------------------------
-    r_p = ppo.train_ppo(runs / "ppo", config=cfg_p, seed=0, resume=True, progress=False,
-                        time_budget_s=a.time_budget)
-    pb, pm, _ = policy_io.load_policy(runs / "ppo" / "policy.npz")
     from mjx_walk.residual import MLP
 
-    mlp = MLP(pm["mlp"])
-    w = {"w": mlp.weights, "mean": mlp.obs_mean, "std": mlp.obs_std}
-    w = {"w": [(x.astype(np.float32), y.astype(np.float32)) for x, y in w["w"]],
-         "mean": w["mean"].astype(np.float32), "std": w["std"].astype(np.float32)}
-    add("ppo", f"brax PPO, residual MLP {cfg_p['ppo']['policy_hidden']} over {a.base}, "
-        f"{r_p['segments']} segments, best segment by eval return",
-        evaluate(cfg_p, pb, w), r_p["env_steps"], 2 * r_p["env_steps"],
-        float(r_p["rows"][-1]["wall_s"]))
-
+    if not a.no_train:
+        train_rows(a, cfg_p, base, speeds, slopes, runs, add)
     if a.shipped:
         sb, sm, _ = policy_io.load_policy(policy_io.SHIPPED)
         note = sm.get("note", "")

@@ -391,10 +391,9 @@ def replay(params: dict, mlp_arrays: dict, scn: Scenario, duration: float,
 def make_eval_fn(env: WalkEnv, n_steps: int | None = None):
     """``f(policy_params, scn_S, qpos_S, qvel_S) -> (returns (S,), final State)``, jitted: each
     scenario for ``n_steps`` control steps (default ``episode_length``) with the deterministic
-    MLP action (:func:`mjx_walk.residual.mlp_forward` of ``policy_params = (weights, activation
-    is swish, obs_mean, obs_std)`` as a pytree ``{"w": [(W, b)...], "mean", "std"}``), no
-    auto-reset (a fallen env stays frozen and earns nothing). ``policy_params = None``-like zero
-    weights give the base policy."""
+    MLP action (:func:`mjx_walk.residual.mlp_forward`, swish, of ``policy_params = {"w":
+    [(W, b), ...], "mean": (8,), "std": (8,)}``), no auto-reset (a fallen env stays frozen and
+    earns nothing). :func:`zero_policy` gives the base policy."""
     n = int(n_steps or env.config.episode_length)
     act_name = "swish"
 

@@ -80,7 +80,8 @@ def features(xp, obs: descriptors.Obs, cs: controller.CtrlState, p: dict, v_des,
     v_des (m/s), slope (rad)]``: IP angle and rate about the stance foot, the orbital energy and
     angular momentum against the target gait's orbit (:func:`mjx_walk.controller.nominal`), the
     phase (time since touchdown, mid-stance passed), the command and the slope. ``p``: the base
-    values at the command; ``leg``: unused fallback IP leg length (m) when the state is degenerate.
+    values at the command; ``leg``: the IP leg length (m) used where the measured one is degenerate
+    (< 0.1 m); ``mass``: total robot mass (kg). Non-finite entries read as 0.
     """
     theta, theta_dot, l_ip = descriptors.ip_state(xp, obs, cs.foot_x, slope)
     l_ip = xp.where(l_ip > 0.1, l_ip, leg)
