@@ -14,7 +14,7 @@ export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
   > "$OUT/machine.txt" 2>&1
 args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz")
 if [ -f runs/grid_campaign.tgz ]; then args+=(--unpack runs/grid_campaign.tgz)
-else args+=(--base checkpoints/default.npz); fi  # first chunk: start from the shipped policy
+else args+=(--base "${BASE:-checkpoints/default.npz}"); fi  # first chunk: the shipped policy or $BASE
 [ -n "$pop" ] && args+=(--popsize "$pop")
 # optional: BENCH=1024,16384 runs `mjx-walk bench` first (closed-loop steps/s on this card)
 if [ -n "${BENCH:-}" ]; then
