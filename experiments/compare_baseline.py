@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 import warnings
@@ -29,6 +28,8 @@ from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
+
+from mjx_walk import host
 
 CONFIG = {
     "speeds": [0.2, 0.4, 0.65, 1.0, 1.5, 2.0],  # m/s, flat ground
@@ -277,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
             rows = pool.map(evaluate_cell, [(cell, c) for cell in todo], chunksize=1)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"config": c, "machine": f"{platform.machine()} {platform.processor()}".strip(),
+    meta = {"config": c, "machine": host.cpu_description(),
             "cpu_count": __import__("os").cpu_count(), "wall_s": time.perf_counter() - t0,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     from mjx_walk.policy_io import atomic_write_text

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -50,17 +49,9 @@ def device_name() -> str:
     d = jax.devices()[0]
     if d.platform != "cpu":
         return f"{d.device_kind} ({d.platform})"
-    cpu = platform.processor() or "cpu"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
+    from mjx_walk import host
 
-    return f"{os.cpu_count()}-core {cpu} (no GPU), MJX on CPU"
+    return f"{host.cpu_description()} (no GPU), MJX on CPU"
 
 
 def evaluate(cfg_ppo: dict, base: dict, weights: dict | None) -> dict:

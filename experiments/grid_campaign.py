@@ -16,7 +16,6 @@ chunks in the background; the machine that ran each chunk is recorded in ``chunk
 
 import argparse
 import json
-import platform
 import subprocess
 import tarfile
 import time
@@ -32,7 +31,9 @@ def device_name() -> str:
     d = jax.devices()[0]
     if d.platform == "gpu":
         return f"{d.device_kind} x{len(jax.devices())}"
-    return f"{platform.processor() or platform.machine()} CPU ({jax.device_count()} device)"
+    from mjx_walk import host
+
+    return f"{host.cpu_description()} CPU ({jax.device_count()} JAX device)"
 
 
 def main() -> None:

@@ -13,7 +13,6 @@ speed over the last 5 s is within 10 % of the command, its mean stance-knee flex
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import tempfile
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_walk import host
 from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
 
@@ -116,7 +116,7 @@ def main() -> None:
     res = {
         "policy": str(Path(a.policy).relative_to(ROOT)) if Path(a.policy).is_relative_to(ROOT)
         else a.policy,
-        "machine": f"{platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}",
+        "machine": f"{host.cpu_description()}, {jax.devices()[0].device_kind}",
         "duration_s": a.duration, "starts": ["rest", "walking"], "seeds": a.seeds,
         "acceptance": "no fall; mean speed over the last 5 s within 10 % of the command; mean "
                       "stance-knee flexion <= 10 deg; cadence over the last 5 s <= 2.5 steps/s",

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_walk import host
 from mjx_walk.metrics import acceptance
 from mjx_walk.policy_io import atomic_write_text
 
@@ -60,15 +60,7 @@ LONG_DURATION = 60.0
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for ln in Path("/proc/cpuinfo").read_text().splitlines():
-            if ln.startswith("model name"):
-                cpu = ln.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, no GPU (plain MuJoCo {mujoco_version()})"
+    return f"{host.cpu_description()}, no GPU (plain MuJoCo {mujoco_version()})"
 
 
 def mujoco_version() -> str:

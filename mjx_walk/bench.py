@@ -10,15 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import platform
 import time
 from collections.abc import Iterator
 
 import numpy as np
 
+from mjx_walk import host, scenario
 from mjx_walk import model as robot
 from mjx_walk import params as P
-from mjx_walk import scenario
 
 
 def _device_info() -> dict:
@@ -88,7 +87,7 @@ def cpu_runner_throughput(duration: float) -> dict:
     steps = int(round(float(summary["sim_s"]) / runner.m.opt.timestep))
     return {"name": "cpu_runner_one_thread", "batch": 1, "physics_steps": steps,
             "physics_steps_per_s": steps / wall, "wall_s": wall,
-            "realtime_factor": float(summary["sim_s"]) / wall, "cpu": platform.processor(),
+            "realtime_factor": float(summary["sim_s"]) / wall, "cpu": host.cpu_model(),
             "threads": 1}
 
 

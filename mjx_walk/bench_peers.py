@@ -67,16 +67,9 @@ def versions() -> dict[str, str | None]:
 
 def _cpu_name() -> str:
     """Human-readable CPU description, e.g. ``"cpu: AMD EPYC 7763 (16 logical cores)"``."""
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"cpu: {model} ({os.cpu_count()} logical cores)"
+    from mjx_walk import host
+
+    return f"cpu: {host.cpu_model()} ({os.cpu_count()} logical cores)"
 
 
 def brax_walker2d_xml() -> str:

@@ -29,6 +29,7 @@ from jax.experimental import multihost_utils
 from mjx_walk import params as P
 from mjx_walk import policy_io
 from mjx_walk.optim import fitness as F
+from mjx_walk.optim import run_folder
 from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc.)
     Problem,
     default_base,
@@ -280,15 +281,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     """
     import orbax.checkpoint as ocp
 
-    out = Path(out).resolve()
     cfg = validate(copy.deepcopy(config or PRESETS["grid"]))
-    cfg_path = out / "config.json"
-    if resume and cfg_path.exists():
-        saved = json.loads(cfg_path.read_text())
-        if saved["config"] != json.loads(json.dumps(cfg)) or saved["seed"] != seed:
-            raise ValueError(f"--resume: config/seed differ from {cfg_path}")
-    out.mkdir(parents=True, exist_ok=True)
-    policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
+    out = run_folder.write_config(out, cfg, seed, resume)
 
     if resume and base is None and (out / "base.npz").exists():
         base = policy_io.load_policy(out / "base.npz")[0]  # continue from the run's own start

@@ -29,7 +29,6 @@ the greedy policy of ``ip_dp.solve_dp`` on its fine grid, interpolated in omega.
 
 from __future__ import annotations
 
-import copy
 import csv
 import functools
 import io
@@ -50,7 +49,7 @@ from tqdm.auto import tqdm
 
 from mjx_walk import brax_compat, ip, ip_policy
 from mjx_walk.model import RobotSpec
-from mjx_walk.optim import ip_dp
+from mjx_walk.optim import ip_dp, run_folder
 
 ROBOT = RobotSpec()
 IP_LEG = ROBOT.ip_leg_length  # m: the robot's standing CoM height, the IP's leg
@@ -457,7 +456,7 @@ def train_ip(
     brax_compat.install()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = _merge(default_config(quick), config or {})
+    cfg = run_folder.merge(default_config(quick), config or {})
     if resume and (out / "config.json").exists():
         cfg = json.loads((out / "config.json").read_text())
     else:
@@ -606,11 +605,3 @@ def _ckpt_config(cfg: dict, env: IPStepEnv):
         normalize_observations=False, network_factory=_ppo_network_factory(cfg))
 
 
-def _merge(base: dict, over: dict) -> dict:
-    outd = copy.deepcopy(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(outd.get(k), dict):
-            outd[k] = _merge(outd[k], v)
-        else:
-            outd[k] = copy.deepcopy(v)
-    return outd

@@ -39,6 +39,7 @@ import numpy as np
 from mjx_walk import env as walk_env
 from mjx_walk import episode, policy_io, residual
 from mjx_walk import params as P
+from mjx_walk.optim import run_folder
 
 PRESETS: dict[str, dict] = {
     # The grid of the ES campaign (10 speeds x 5 slopes), pushes, 4 s episodes: a GPU run.
@@ -103,7 +104,7 @@ def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
     if not isinstance(over, dict):
         raise ValueError("a config file must hold a JSON object")
     base = copy.deepcopy(PRESETS[over.pop("base_preset", "quick" if quick else "grid")])
-    return validate(_merge(base, over))
+    return validate(run_folder.merge(base, over))
 
 
 def validate(cfg: dict) -> dict:
@@ -133,14 +134,6 @@ def validate(cfg: dict) -> dict:
     return cfg
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
 
 
 def base_params(cfg: dict) -> dict[str, np.ndarray]:
@@ -421,15 +414,8 @@ def train_ppo(out: str | Path, *, config: dict | None = None, seed: int = 0,
     """
     from brax.training import checkpoint as brax_checkpoint
 
-    out = Path(out).resolve()
     cfg = validate(copy.deepcopy(config or default_config()))
-    cfg_path = out / "config.json"
-    if resume and cfg_path.exists():
-        saved = json.loads(cfg_path.read_text())
-        if saved["config"] != json.loads(json.dumps(cfg)) or saved["seed"] != seed:
-            raise ValueError(f"--resume: config/seed differ from {cfg_path}")
-    out.mkdir(parents=True, exist_ok=True)
-    policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
+    out = run_folder.write_config(out, cfg, seed, resume)
     if resume and (out / "base.npz").exists():
         base = policy_io.load_policy(out / "base.npz")[0]
     else:
