@@ -12,8 +12,8 @@ vs slope).
         [--controllers descriptive,lipm] [--policy checkpoints/default.npz] [--workers N]
 
 Speed error is the grid acceptance's: ``|mean_speed - speed_cmd| / speed_cmd`` with the mean speed
-over the last 5 s along the ground (``metrics.summarize``'s ``mean_speed``); :mod:`mjx_walk.metrics`
-has no function of its own for it, so :func:`speed_error` below is the one place it is computed.
+over the last 5 s along the ground (``metrics.summarize``'s ``mean_speed``), computed by
+:func:`mjx_walk.metrics.speed_error`, the one definition.
 A cell whose unpushed run falls has null metrics and null pushes (``walks`` false).
 """
 
@@ -52,8 +52,10 @@ _RUNNER = None  # one cpu.Runner per worker process
 
 
 def speed_error(mean_speed: float, speed_cmd: float) -> float:
-    """|mean_speed - speed_cmd| / speed_cmd (dimensionless), as the grid acceptance measures it."""
-    return abs(float(mean_speed) - float(speed_cmd)) / max(float(speed_cmd), 1e-6)
+    """|mean_speed - speed_cmd| / speed_cmd: :func:`mjx_walk.metrics.speed_error`."""
+    from mjx_walk import metrics
+
+    return float(metrics.speed_error(np, float(mean_speed), float(speed_cmd)))
 
 
 def _agent(controller: str, policy: str, runner):
@@ -240,6 +242,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controllers")
     ap.add_argument("--policy")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--keep-others", action="store_true",
+                    help="keep the rows of the other controllers from the existing OUT.json (its "
+                         "grid must be this one): re-measure one side, e.g. after a new policy")
     a = ap.parse_args(argv)
     c = dict(CONFIG)
     try:
@@ -278,6 +283,16 @@ def main(argv: list[str] | None = None) -> int:
             rows = pool.map(evaluate_cell, [(cell, c) for cell in todo], chunksize=1)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    if a.keep_others and out.with_suffix(".json").exists():
+        old = json.loads(out.with_suffix(".json").read_text())
+        kept = [r for r in old["rows"] if r["controller"] not in c["controllers"]]
+        mine = {(r["speed_cmd"], r["slope_deg"]) for r in rows}
+        if {(r["speed_cmd"], r["slope_deg"]) for r in kept} != mine:
+            print(f"compare_baseline: --keep-others: {out}.json has another grid", file=sys.stderr)
+            return 2
+        order = old["meta"]["config"]["controllers"]
+        c["controllers"] = order + [k for k in c["controllers"] if k not in order]
+        rows = sorted(rows + kept, key=lambda r: c["controllers"].index(r["controller"]))
     meta = {"config": c, "machine": host.cpu_description(),
             "cpu_count": __import__("os").cpu_count(), "wall_s": time.perf_counter() - t0,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
