@@ -125,6 +125,20 @@ def test_compare_script_subgrid_writes_every_key(tmp_path: Path) -> None:
             assert r[k] is not None and np.isfinite(r[k]), (k, r)
     assert out.with_suffix(".md").read_text().count("| lipm |") == 3  # 2 speeds + the slope table
     assert out.with_suffix(".png").stat().st_size > 10_000
+    # re-measure one side (a new policy): the other controller's rows are kept as they were;
+    # on another grid --keep-others refuses
+    lipm_before = [r for r in rows if r["controller"] == "lipm"]
+    desc_before = [r for r in rows if r["controller"] == "descriptive"]
+    flags = ["--out", str(out), "--slopes", "0", "--duration", "2.5", "--push-run", "2.5",
+             "--push-start", "1.5", "--bisect-iters", "0", "--max-impulse", "1",
+             "--controllers", "descriptive", "--keep-others"]
+    assert mod.main(flags + ["--speeds", "0.4,0.65"]) == 0
+    rows2 = json.loads(out.with_suffix(".json").read_text())["rows"]
+    assert [r for r in rows2 if r["controller"] == "lipm"] == lipm_before
+    desc = [r for r in rows2 if r["controller"] == "descriptive"]
+    assert [r["speed_cmd"] for r in desc] == [r["speed_cmd"] for r in desc_before]
+    assert desc != desc_before  # re-measured: the push search now stops at 1 N s
+    assert mod.main(flags + ["--speeds", "0.4", "--slope-speed", "0.4"]) == 2
 
 
 def test_compare_script_bad_input_exits_2(capsys: pytest.CaptureFixture) -> None:
