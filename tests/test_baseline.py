@@ -137,7 +137,9 @@ def test_compare_script_subgrid_writes_every_key(tmp_path: Path) -> None:
     assert [r for r in rows2 if r["controller"] == "lipm"] == lipm_before
     desc = [r for r in rows2 if r["controller"] == "descriptive"]
     assert [r["speed_cmd"] for r in desc] == [r["speed_cmd"] for r in desc_before]
-    assert desc != desc_before  # re-measured: the push search now stops at 1 N s
+    # re-measured: the push search now tops out at 1 N s (it was 2)
+    assert [r["max_push_forward_ns"] for r in desc_before] == [2.0, 2.0]
+    assert [r["max_push_forward_ns"] for r in desc] == [1.0, 1.0]
     assert mod.main(flags + ["--speeds", "0.4", "--slope-speed", "0.4"]) == 2
 
 
