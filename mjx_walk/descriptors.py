@@ -38,8 +38,14 @@ class Obs(NamedTuple):
     body_clearance: Any  # lowest point of any non-foot geom (trunk, head, thighs, shanks), m
 
 
-def observe(xp, mc: robot.ModelConsts, d) -> Obs:
-    """Read an :class:`Obs` from ``mujoco.MjData`` or ``mjx.Data`` (single environment)."""
+def observe(xp, mc: robot.ModelConsts, d, ground_z=None) -> Obs:
+    """Read an :class:`Obs` from ``mujoco.MjData`` or ``mjx.Data`` (single environment).
+
+    ``ground_z``: None for the flat floor z = 0, or a function giving the ground height (m) at
+    positions x (m) (a step terrain, :func:`mjx_walk.terrain.ground_z`); then foot contact,
+    knee and head heights and the body clearance are measured from the ground under each point,
+    as foot switches and a fall detector would measure them. Every other field is in world
+    coordinates either way (the controller stays blind to the ground height)."""
     root = mc.torso_body_id
     c = d.subtree_com[root]
     m = xp.asarray(mc.body_mass)
@@ -51,8 +57,11 @@ def observe(xp, mc: robot.ModelConsts, d) -> Obs:
     qpos, qvel = d.qpos, d.qvel
     q = xp.stack([qpos[xp.asarray(robot.Q_LEG[0])], qpos[xp.asarray(robot.Q_LEG[1])]])
     qd = xp.stack([qvel[xp.asarray(robot.Q_LEG[0])], qvel[xp.asarray(robot.Q_LEG[1])]])
-    gz = d.geom_xpos[xp.asarray(mc.foot_geom_ids.reshape(-1)), 2].reshape(2, 2)
-    contact = (gz - mc.contact_radius).min(axis=1) < CONTACT_EPS
+    fid = xp.asarray(mc.foot_geom_ids.reshape(-1))
+    gz = d.geom_xpos[fid, 2]
+    if ground_z is not None:
+        gz = gz - ground_z(d.geom_xpos[fid, 0])
+    contact = (gz.reshape(2, 2) - mc.contact_radius).min(axis=1) < CONTACT_EPS
     ank = d.xpos[xp.asarray(mc.foot_body_ids)]
     knee = d.xpos[xp.asarray(mc.shank_body_ids)]
     hip = d.xpos[root]
@@ -64,6 +73,11 @@ def observe(xp, mc: robot.ModelConsts, d) -> Obs:
     axis_z = d.geom_xmat[gids].reshape(-1, 9)[:, 8]
     low = (d.geom_xpos[gids, 2] - xp.abs(axis_z) * xp.asarray(mc.body_geom_half)
            - xp.asarray(mc.body_geom_radius))
+    knee_z = knee[:, 2]
+    if ground_z is not None:
+        low = low - ground_z(d.geom_xpos[gids, 0])
+        knee_z = knee_z - ground_z(knee[:, 0])
+        head_z = head_z - ground_z(hip[0])
     return Obs(
         com=xp.stack([c[0], c[2]]),
         com_vel=xp.stack([com_vel[0], com_vel[2]]),
@@ -74,7 +88,7 @@ def observe(xp, mc: robot.ModelConsts, d) -> Obs:
         qd=qd,
         ankle=xp.stack([ank[:, 0], ank[:, 2]], axis=-1),
         contact=contact,
-        knee_z=knee[:, 2],
+        knee_z=knee_z,
         head_z=head_z,
         body_clearance=low.min(),
     )

@@ -8,7 +8,7 @@ In the model the ground becomes one box per level segment (top at that level, ve
 faces), with the floor plane moved down to the lowest level. The controller stays blind to the
 ground height (its IP and swing-leg laws see world heights, as on flat ground); only the
 contact sensing and the fall check are measured against the ground under each point, as a
-robot's foot switches and a fall detector would be (:func:`ground_obs`).
+robot's foot switches and a fall detector would be (:func:`ground_z`).
 """
 
 from __future__ import annotations
@@ -109,27 +109,10 @@ def add_to_mjcf(xml: str, terrain: Terrain) -> str:
     return xml[:anchor + 1] + "\n".join(boxes) + "\n" + xml[anchor + 1:]
 
 
-def ground_obs(xp, mc, d, obs, xs, hs):
-    """``obs`` with contact, body clearance and the knee and head heights measured from the
-    ground under each point (they were measured from z = 0). ``xs``, ``hs``: the steps (m)."""
-    gid = xp.asarray(mc.foot_geom_ids.reshape(-1))
-    gx = d.geom_xpos[gid, 0]
-    gz = d.geom_xpos[gid, 2] - height(xp, xs, hs, gx)
-    contact = (gz.reshape(2, 2) - mc.contact_radius).min(axis=1) < _contact_eps()
-    bid = xp.asarray(mc.body_geom_ids)
-    axis_z = d.geom_xmat[bid].reshape(-1, 9)[:, 8]
-    low = (d.geom_xpos[bid, 2] - xp.abs(axis_z) * xp.asarray(mc.body_geom_half)
-           - xp.asarray(mc.body_geom_radius) - height(xp, xs, hs, d.geom_xpos[bid, 0]))
-    knee = d.xpos[xp.asarray(mc.shank_body_ids)]
-    return obs._replace(contact=contact, body_clearance=low.min(),
-                        knee_z=knee[:, 2] - height(xp, xs, hs, knee[:, 0]),
-                        head_z=obs.head_z - height(xp, xs, hs, obs.hip[0]))
-
-
-def _contact_eps() -> float:
-    from mjx_walk.descriptors import CONTACT_EPS
-
-    return CONTACT_EPS
+def ground_z(xp, xs, hs):
+    """The ground height function ``x -> z`` (m) of steps at ``xs`` with heights ``hs`` (K,), as
+    :func:`mjx_walk.descriptors.observe` takes it."""
+    return lambda x: height(xp, xs, hs, x)
 
 
 def record(terrain: Terrain | None) -> dict:
