@@ -135,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     speeds = [float(x) for x in a.speeds.split(",")]
     slopes = [float(x) for x in a.slopes.split(",")]
     runs = Path(a.runs)
-    n_eval = int(round(a.eval_s / 0.004))
+    from mjx_walk.model import RobotSpec
+
+    n_eval = int(round(a.eval_s / RobotSpec().control_dt))
     dev = device_name()
 
     cfg_p = ppo.default_config(quick=True)

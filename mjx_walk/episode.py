@@ -10,7 +10,7 @@ from mjx_walk import controller, descriptors, metrics, params, variation
 from mjx_walk import model as robot
 from mjx_walk.scenario import Scenario, extra_gravity_force
 
-CTRL_SUBSTEPS = 2  # physics steps per control step: 2 ms physics, 4 ms (250 Hz) control
+CTRL_SUBSTEPS = robot.RobotSpec().ctrl_substeps  # physics steps per control step (4 ms control)
 INIT_NOISE = 0.01  # rad / rad/s: per-seed initial-state noise (seed 0 has none)
 LEAN0 = 0.03  # rad: standing start leans the straight legs forward about the ankles
 

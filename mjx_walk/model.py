@@ -76,8 +76,14 @@ class RobotSpec:
     timestep: float = 0.002
     iterations: int = 4
     ls_iterations: int = 8
+    ctrl_substeps: int = 2  # physics steps per control step: 4 ms (250 Hz) control
 
     gravity: float = 9.81  # m/s^2, the model's |opt.gravity| (the slope rotates it per env)
+
+    @property
+    def control_dt(self) -> float:
+        """Control period, s (``timestep`` x ``ctrl_substeps``)."""
+        return self.timestep * self.ctrl_substeps
 
     @property
     def torque_limits(self) -> tuple[float, ...]:

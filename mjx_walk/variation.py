@@ -27,7 +27,9 @@ from typing import Any
 
 import numpy as np
 
-CTRL_DT = 0.004  # s, one control period (episode.CTRL_SUBSTEPS x 2 ms)
+from mjx_walk.model import RobotSpec
+
+CTRL_DT = RobotSpec().control_dt  # s, one control period (4 ms)
 MASS_SCALE_RANGE = (0.5, 2.0)
 FRICTION_RANGE = (0.1, 2.0)
 DELAY_MS_RANGE = (0.0, 50.0)
