@@ -34,7 +34,6 @@ MASS_SCALE_RANGE = (0.5, 2.0)
 FRICTION_RANGE = (0.1, 2.0)
 DELAY_MS_RANGE = (0.0, 50.0)
 OBS_NOISE_RANGE = (0.0, 0.1)
-MAX_DELAY_STEPS = int(round(DELAY_MS_RANGE[1] / 1000.0 / CTRL_DT))  # 13 (12.5 rounds up)
 RATE_NOISE_FACTOR = 10.0  # rad/s of rate noise per rad of angle noise
 NU = 6  # actuators
 
@@ -42,6 +41,11 @@ NU = 6  # actuators
 def delay_steps(delay_ms: float) -> int:
     """Actuation delay in whole control periods for a delay in ms (round half up)."""
     return int(np.floor(float(delay_ms) / 1000.0 / CTRL_DT + 0.5 + 1e-9))
+
+
+# The history must hold the largest delay accepted: 50 ms -> 13 periods. (Python's round(12.5)
+# is 12, which left a 50 ms delay with no history row: zero torque for the whole run.)
+MAX_DELAY_STEPS = delay_steps(DELAY_MS_RANGE[1])
 
 
 def is_nominal(mass_scale: float = 1.0, friction: float | None = None, delay: int = 0,

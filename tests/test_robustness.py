@@ -67,7 +67,7 @@ def test_mass_scale_and_friction_in_mjx_model(sim):
 def test_delay_shifts_applied_torques_by_whole_control_steps(runner, policy):
     assert variation.delay_steps(8.0) == 2 and variation.delay_steps(10.0) == 3
     assert variation.delay_steps(0.0) == 0 and variation.delay_steps(50.0) == 13
-    for ms, k in ((8.0, 2), (20.0, 5)):
+    for ms, k in ((8.0, 2), (20.0, 5), (50.0, 13)):  # 50 ms: the largest accepted
         _, _, tr = runner.run(policy, scenario.make(0.65, 0, None, "walking", 0, delay_ms=ms),
                               0.3, trace=True)
         assert np.abs(tr.ctrl).max() > 1.0
