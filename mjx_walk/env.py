@@ -103,20 +103,13 @@ def as_jax(scn: Scenario, n: int | None = None) -> Scenario:
 
 
 def initial_qpos_qvel(spec: robot.RobotSpec, speed, slope, walking, noise_key, noise):
-    """``episode.initial_state`` in jax.numpy: (9,) qpos, (9,) qvel for one scenario, plus
-    Gaussian noise of std ``noise`` (the same per-coordinate weights) from ``noise_key``."""
-    L = spec.leg_length
-    lean = episode.LEAN0 + slope
-    hips = jnp.asarray([h for h, _, _ in robot.Q_LEG])
-    ankles = jnp.asarray([a for _, _, a in robot.Q_LEG])
-    qpos = jnp.zeros(9).at[robot.Q_Z].set(L * jnp.cos(lean) - L + 0.001)
-    qpos = qpos.at[robot.Q_PITCH].set(slope).at[hips].set(slope - lean).at[ankles].set(lean)
-    v = jnp.where(walking, speed, 0.0)
-    w = v / L
-    qvel = jnp.zeros(9).at[robot.Q_X].set(v).at[hips].set(-w).at[ankles].set(w)
+    """:func:`mjx_walk.episode.nominal_state` in jax.numpy: (9,) qpos, (9,) qvel for one
+    scenario, plus Gaussian noise of std ``noise`` (the same per-coordinate weights as the
+    seeds' noise) from ``noise_key``."""
+    qpos, qvel = episode.nominal_state(jnp, speed, slope, walking, spec)
     k1, k2 = jax.random.split(noise_key)
     qpos = qpos.at[3:].add(noise * jax.random.normal(k1, (6,)))
-    wts = jnp.asarray(np.r_[5.0, 0.0, 1.0, np.ones(6)])
+    wts = jnp.asarray(episode.INIT_QVEL_NOISE_WEIGHTS)
     qvel = qvel + noise * jax.random.normal(k2, (9,)) * wts
     return qpos, qvel
 

@@ -15,37 +15,46 @@ INIT_NOISE = 0.01  # rad / rad/s: per-seed initial-state noise (seed 0 has none)
 LEAN0 = 0.03  # rad: standing start leans the straight legs forward about the ankles
 
 
-def initial_state(scn: Scenario, spec: robot.RobotSpec | None = None):
-    """Initial (qpos, qvel) as numpy arrays for one scenario.
+def nominal_state(xp, speed, slope, walking, spec: robot.RobotSpec | None = None):
+    """Noise-free initial (qpos (9,), qvel (9,)) of a scenario, for numpy or jax.numpy.
 
     ``rest``: standing still on both flat feet, legs straight and tilted LEAN0 forward.
-    ``walking``: the same pose moving at the commanded speed, pivoting about the feet (the torso
-    translates; hips and ankles rotate so the feet stay on the floor).
+    ``walking``: the same pose moving at the commanded speed ``speed`` (m/s), pivoting about the
+    feet (the torso translates; hips and ankles rotate so the feet stay on the floor).
+    Upright with respect to gravity: on a slope (rad) the torso pitches by the slope and the
+    straight legs lean LEAN0 beyond it, so the CoM starts just ahead of the feet in the gravity
+    frame.
     """
     spec = spec or robot.RobotSpec()
-    qpos = np.zeros(9)
-    qvel = np.zeros(9)
-    # Upright with respect to gravity: on a slope the torso pitches by the slope and the straight
-    # legs lean LEAN0 beyond it, so the CoM starts just ahead of the feet in the gravity frame.
-    slope = float(scn.slope)
+    leg = spec.leg_length
     lean = LEAN0 + slope
-    qpos[robot.Q_Z] = spec.leg_length * np.cos(lean) - spec.leg_length + 0.001
-    qpos[robot.Q_PITCH] = slope
+    v = xp.where(walking, speed, 0.0)
+    w = v / leg
+    zero = 0.0 * lean
+    qpos, qvel = [zero] * 9, [zero] * 9
+    qpos[robot.Q_Z] = leg * xp.cos(lean) - leg + 0.001
+    qpos[robot.Q_PITCH] = zero + slope
+    qvel[robot.Q_X] = zero + v
     for hip, _knee, ankle in robot.Q_LEG:
         qpos[hip] = slope - lean
-        qpos[ankle] = lean
-    if bool(scn.walking):
-        v = float(scn.speed)
-        w = v / spec.leg_length
-        qvel[robot.Q_X] = v
-        for hip, _knee, ankle in robot.Q_LEG:
-            qvel[hip] = -w
-            qvel[ankle] = w
+        qpos[ankle] = zero + lean
+        qvel[hip] = 0.0 - w  # +0.0 at rest, as the zeros around it
+        qvel[ankle] = zero + w
+    return xp.stack(qpos), xp.stack(qvel)
+
+
+INIT_QVEL_NOISE_WEIGHTS = np.r_[5.0, 0.0, 1.0, np.ones(6)]  # x, z, pitch, joints (per unit noise)
+
+
+def initial_state(scn: Scenario, spec: robot.RobotSpec | None = None):
+    """Initial (qpos, qvel) as numpy arrays for one scenario: :func:`nominal_state`, plus the
+    seed's initial-state noise (seed 0 has none)."""
+    qpos, qvel = nominal_state(np, float(scn.speed), float(scn.slope), bool(scn.walking), spec)
     seed = int(scn.seed)
     if seed:
         rng = np.random.default_rng(seed)
         qpos[3:] += INIT_NOISE * rng.standard_normal(6)
-        qvel[:] += INIT_NOISE * rng.standard_normal(9) * np.r_[5.0, 0.0, 1.0, np.ones(6)]
+        qvel[:] += INIT_NOISE * rng.standard_normal(9) * INIT_QVEL_NOISE_WEIGHTS
     return qpos, qvel
 
 
