@@ -95,8 +95,8 @@ class Runner:
         n = int(round(duration / dt))
         rec = [] if trace else None
         t0 = time.perf_counter()
+        kw = {} if self.ground is None else {"ground": self.ground}
         for i in range(n):
-            kw = {} if self.ground is None else {"ground": self.ground}
             if noisy:
                 kw["noise_step"] = i
             obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt, **kw)

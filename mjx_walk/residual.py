@@ -30,6 +30,7 @@ import numpy as np
 
 from mjx_walk import controller, descriptors, episode
 from mjx_walk import params as P
+from mjx_walk.policy_io import NEURAL_PREFIX
 
 RESIDUAL_NAMES: tuple[str, ...] = ("torso", "st_knee", "sw_knee", "vel_bias")
 ACTION_SIZE = len(RESIDUAL_NAMES)
@@ -40,7 +41,7 @@ FEATURES: tuple[str, ...] = ("theta", "theta_dot", "d_energy", "d_momentum", "t_
                              "mid_done", "v_des", "slope")
 OBS_SIZE = len(FEATURES)
 ACTIVATIONS = ("swish", "relu", "tanh")
-MLP_PREFIX = "mlp_"  # policy-file keys of the neural part
+MLP_PREFIX = NEURAL_PREFIX  # policy-file keys of the neural part
 
 
 def bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -202,7 +203,6 @@ class CpuAgent:
         self.p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
         self.mlp = mlp
         self.lo, self.hi = bounds()
-        self.obs_next = None
 
     def start(self, mc, d, scn, duration):
         self.pc = episode.policy_at(np, self.p, scn)
