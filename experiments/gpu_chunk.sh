@@ -6,12 +6,7 @@
 # chunks.jsonl, machine.txt.
 set -u
 budget=${1:-420}; pop=${2:-}
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-  --target .site .whl/*.whl && export PYTHONPATH=$PWD/.site:$PWD || exit 1
-export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
-{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; nproc;
-  python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"; } \
-  > "$OUT/machine.txt" 2>&1
+. experiments/gpu_env.sh
 args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz")
 if [ -f runs/grid_campaign.tgz ]; then args+=(--unpack runs/grid_campaign.tgz)
 else args+=(--base "${BASE:-checkpoints/default.npz}"); fi  # first chunk: the shipped policy or $BASE

@@ -6,12 +6,7 @@
 # policy.npz, metrics.csv, config.json, machine.txt.
 set -u
 budget=${1:-420}
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-  --target .site .whl/*.whl && export PYTHONPATH=$PWD/.site:$PWD || exit 1
-export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
-{ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader; nproc;
-  python3 -c "import jax, mujoco; print(jax.__version__, mujoco.__version__, jax.devices())"; } \
-  > "$OUT/machine.txt" 2>&1
+. experiments/gpu_env.sh
 mkdir -p runs
 [ -f runs/ppo_grid.tgz ] && tar -xzf runs/ppo_grid.tgz -C runs
 python3 -m mjx_walk.cli train-ppo --config grid --out runs/ppo_grid --resume \
