@@ -275,24 +275,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"compare_baseline: policy file {c['policy']!r} does not exist", file=sys.stderr)
         return 2
     todo = cells(c)
+    out = Path(a.out)
+    kept = []
+    if a.keep_others and out.with_suffix(".json").exists():  # checked before any run
+        old = json.loads(out.with_suffix(".json").read_text())
+        kept = [r for r in old["rows"] if r["controller"] not in c["controllers"]]
+        mine = {(r["speed_cmd"], r["slope_deg"]) for r in todo}
+        if {(r["speed_cmd"], r["slope_deg"]) for r in kept} != mine:
+            print(f"compare_baseline: --keep-others: {out}.json has another grid", file=sys.stderr)
+            return 2
+        order = old["meta"]["config"]["controllers"]
+        c["controllers"] = order + [k for k in c["controllers"] if k not in order]
     t0 = time.perf_counter()
     if a.workers == 1:
         rows = [evaluate_cell((cell, c)) for cell in todo]
     else:
         with Pool(a.workers) as pool:
             rows = pool.map(evaluate_cell, [(cell, c) for cell in todo], chunksize=1)
-    out = Path(a.out)
+    rows = sorted(rows + kept, key=lambda r: c["controllers"].index(r["controller"]))
     out.parent.mkdir(parents=True, exist_ok=True)
-    if a.keep_others and out.with_suffix(".json").exists():
-        old = json.loads(out.with_suffix(".json").read_text())
-        kept = [r for r in old["rows"] if r["controller"] not in c["controllers"]]
-        mine = {(r["speed_cmd"], r["slope_deg"]) for r in rows}
-        if {(r["speed_cmd"], r["slope_deg"]) for r in kept} != mine:
-            print(f"compare_baseline: --keep-others: {out}.json has another grid", file=sys.stderr)
-            return 2
-        order = old["meta"]["config"]["controllers"]
-        c["controllers"] = order + [k for k in c["controllers"] if k not in order]
-        rows = sorted(rows + kept, key=lambda r: c["controllers"].index(r["controller"]))
     meta = {"config": c, "machine": host.cpu_description(),
             "cpu_count": __import__("os").cpu_count(), "wall_s": time.perf_counter() - t0,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
