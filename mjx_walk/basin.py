@@ -240,8 +240,7 @@ def measure(p: dict, spec: BasinSpec, *, backend: str = "cpu", policy: str = "",
     var = dict(variation or {})
     t0 = time.perf_counter()
     ref = scenario.make(spec.speed, spec.slope_deg, None, "walking", 0, **var)
-    vary = not V.is_nominal(float(ref.mass_scale), float(ref.friction), int(ref.delay_steps),
-                            float(ref.obs_noise))
+    vary = not V.is_nominal(ref)
     if backend == "cpu":
         from mjx_walk import cpu
 

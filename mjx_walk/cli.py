@@ -114,8 +114,7 @@ def _terrain_arg(a):
 def _varies(cells) -> bool:
     from mjx_walk import variation as V
 
-    return any(not V.is_nominal(float(c.mass_scale), float(c.friction), int(c.delay_steps),
-                                float(c.obs_noise)) for c in cells)
+    return any(not V.is_nominal(c) for c in cells)
 
 
 def _scenario_args(a):

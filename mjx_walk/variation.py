@@ -48,11 +48,11 @@ def delay_steps(delay_ms: float) -> int:
 MAX_DELAY_STEPS = delay_steps(DELAY_MS_RANGE[1])
 
 
-def is_nominal(mass_scale: float = 1.0, friction: float | None = None, delay: int = 0,
-               obs_noise: float = 0.0, nominal_friction: float = 1.0) -> bool:
-    """True if the values change nothing (the runners then skip the variation machinery)."""
-    mu = nominal_friction if friction is None else friction
-    return mass_scale == 1.0 and mu == nominal_friction and delay == 0 and obs_noise == 0.0
+def is_nominal(scn) -> bool:
+    """True if a scenario's variation fields change nothing (the MJX rollout then compiles
+    without the variation machinery)."""
+    return (float(scn.mass_scale) == 1.0 and float(scn.friction) == RobotSpec().friction
+            and int(scn.delay_steps) == 0 and float(scn.obs_noise) == 0.0)
 
 
 # ---- model -----------------------------------------------------------------------------------
