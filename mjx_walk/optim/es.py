@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import io
 import json
 import time
 from collections.abc import Callable
@@ -126,15 +125,6 @@ def init_states(prob: Problem, key):
     es, hp = make_strategy(prob.cfg, prob.dim)
     keys = jax.random.split(key, prob.n_regions)
     return es, hp, jax.vmap(lambda k: es.init(k, jnp.zeros(prob.dim), hp))(keys)
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    if rows:
-        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    policy_io.atomic_write_text(path, buf.getvalue())
 
 
 class Checkpoint(NamedTuple):
@@ -314,7 +304,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
 
     def progress_fn(row):
         rows.append(row)
-        _write_csv(out / "metrics.csv", rows)
+        run_folder.write_metrics_csv(out / "metrics.csv", rows)
         if pbar is not None:
             pbar.set_postfix(best=f"{row['fitness_best']:.3f}", mean=f"{row['fitness_mean']:.3f}")
             pbar.update(1)

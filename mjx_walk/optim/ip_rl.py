@@ -33,7 +33,6 @@ import csv
 import functools
 import io
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -47,7 +46,7 @@ from brax.training.agents.ppo import networks as ppo_networks
 from brax.training.agents.ppo import train as ppo
 from tqdm.auto import tqdm
 
-from mjx_walk import brax_compat, ip, ip_policy
+from mjx_walk import brax_compat, ip, ip_policy, policy_io
 from mjx_walk.model import RobotSpec
 from mjx_walk.optim import ip_dp, run_folder
 
@@ -358,19 +357,10 @@ def _returns(cfg: dict, policy_vi) -> np.ndarray:
 # Files
 
 
-def _atomic_write(path: Path, data: bytes | str) -> None:
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    mode = "wb" if isinstance(data, bytes) else "w"
-    with open(tmp, mode) as f:
-        f.write(data)
-    os.replace(tmp, path)
-
-
 def _atomic_npz(path: Path, **arrays: np.ndarray) -> None:
     buf = io.BytesIO()
     np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
-    _atomic_write(path, buf.getvalue())
+    policy_io.atomic_write_bytes(path, buf.getvalue())
 
 
 _METRIC_FIELDS = ["iteration", "env_steps", "wall_s", "fitness_mean", "fitness_best",
@@ -378,12 +368,7 @@ _METRIC_FIELDS = ["iteration", "env_steps", "wall_s", "fitness_mean", "fitness_b
 
 
 def _write_metrics(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=_METRIC_FIELDS)
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: r[k] for k in _METRIC_FIELDS})
-    _atomic_write(path, buf.getvalue())
+    run_folder.write_metrics_csv(path, rows, _METRIC_FIELDS)
 
 
 def _read_metrics(path: Path) -> list[dict]:
@@ -461,7 +446,7 @@ def train_ip(
         cfg = json.loads((out / "config.json").read_text())
     else:
         resume = False
-    _atomic_write(out / "config.json", json.dumps({**cfg, "seed": seed}, indent=2))
+    policy_io.atomic_write_text(out / "config.json", json.dumps({**cfg, "seed": seed}, indent=2))
     cfg.pop("seed", None)
 
     t_start = time.time()
@@ -569,7 +554,7 @@ def train_ip(
         "dp_iterations": int(sol.iterations),
         "dp_residual": float(sol.residual),
     }
-    _atomic_write(out / "report.json", json.dumps(report, indent=2))
+    policy_io.atomic_write_text(out / "report.json", json.dumps(report, indent=2))
 
     from mjx_walk import plots_ip  # matplotlib only when plotting
 

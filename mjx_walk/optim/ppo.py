@@ -25,7 +25,6 @@ from __future__ import annotations
 import copy
 import csv
 import functools
-import io
 import json
 import time
 from collections.abc import Callable
@@ -375,14 +374,6 @@ _FIELDS = ["iteration", "fitness_best", "fitness_mean", "env_steps", "wall_s", "
            "train_sps"]
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=_FIELDS, extrasaction="ignore")
-    w.writeheader()
-    w.writerows(rows)
-    policy_io.atomic_write_text(path, buf.getvalue())
-
-
 def _checkpoints(root: Path) -> list[Path]:
     if not root.exists():
         return []
@@ -449,7 +440,7 @@ def train_ppo(out: str | Path, *, config: dict | None = None, seed: int = 0,
 
     def progress_fn(row):
         rows.append(row)
-        _write_csv(out / "metrics.csv", rows)
+        run_folder.write_metrics_csv(out / "metrics.csv", rows, _FIELDS)
         if bar is not None:
             if row["iteration"] > 0:
                 bar.update(1)

@@ -4,6 +4,8 @@ is written first, and ``--resume`` refuses a folder whose config or seed differ.
 from __future__ import annotations
 
 import copy
+import csv
+import io
 import json
 from pathlib import Path
 
@@ -34,3 +36,17 @@ def write_config(out: str | Path, cfg: dict, seed: int, resume: bool) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     policy_io.atomic_write_text(cfg_path, json.dumps({"config": cfg, "seed": seed}, indent=1))
     return out
+
+
+def write_metrics_csv(path: str | Path, rows: list[dict], fields: list[str] | None = None) -> None:
+    """Write ``metrics.csv`` atomically: a header of ``fields`` and one line per row (keys of a
+    row outside ``fields`` are left out). Without ``fields`` the columns are the first row's keys
+    (a row with other keys is an error) and no rows write an empty file."""
+    buf = io.StringIO()
+    names = list(fields) if fields is not None else (list(rows[0]) if rows else None)
+    if names is not None:
+        w = csv.DictWriter(buf, fieldnames=names,
+                           extrasaction="ignore" if fields is not None else "raise")
+        w.writeheader()
+        w.writerows(rows)
+    policy_io.atomic_write_text(path, buf.getvalue())
