@@ -7,7 +7,9 @@
 set -u
 budget=${1:-420}; pop=${2:-}
 . experiments/gpu_env.sh
-args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz")
+# PRESET=robust_regions: issue 13's varied models in the fitness (default grid_regions)
+args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run.tgz"
+      --preset "${PRESET:-grid_regions}")
 if [ -f runs/grid_campaign.tgz ]; then args+=(--unpack runs/grid_campaign.tgz)
 else args+=(--base "${BASE:-checkpoints/default.npz}"); fi  # first chunk: the shipped policy or $BASE
 [ -n "$pop" ] && args+=(--popsize "$pop")

@@ -8,7 +8,8 @@ One CMA-ES per grid speed (``regions: "speed"``), all of them in one vmapped cal
 GPU machine: carry it into the next call, ``--unpack`` it, resume).
 
     python experiments/grid_campaign.py --out runs/grid_campaign --time-budget 420 [--resume]
-        [--base checkpoints/default.npz] [--popsize 64] [--pack OUT.tgz] [--unpack IN.tgz]
+        [--preset grid_regions|robust_regions] [--base checkpoints/default.npz] [--popsize 64]
+        [--pack OUT.tgz] [--unpack IN.tgz]
 
 On a 2-core CPU the same campaign runs with a smaller population (``--popsize 8``) and shorter
 chunks in the background; the machine that ran each chunk is recorded in ``chunks.jsonl``.
@@ -42,6 +43,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--time-budget", type=float, default=None)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--preset", default="grid_regions",
+                    help="es preset: grid_regions (nominal) or robust_regions (issue 13: varied "
+                         "mass, friction, delay, observation noise in the fitness)")
     ap.add_argument("--base", default=None, help="policy .npz to start from (default: shipped)")
     ap.add_argument("--popsize", type=int, default=None)
     ap.add_argument("--duration", type=float, default=None)
@@ -56,7 +60,7 @@ def main() -> None:
         out.parent.mkdir(parents=True, exist_ok=True)
         with tarfile.open(a.unpack) as t:
             t.extractall(out.parent, filter="data")
-    cfg = es.resolve_config("grid_regions")
+    cfg = es.resolve_config(a.preset)
     for k in ("popsize", "duration", "generations"):
         if getattr(a, k) is not None:
             cfg[k] = getattr(a, k)

@@ -153,6 +153,54 @@ def noisy(xp, obs, std, seed, step):
     return obs._replace(q=obs.q + nq, qd=obs.qd + nqd)
 
 
+SAMPLE_KEYS = ("mass_scale", "friction", "delay_ms", "obs_noise")
+
+
+def validate_sample_spec(spec: dict, n_seeds: int) -> dict:
+    """Check an ES ``variation`` config: each of :data:`SAMPLE_KEYS` an optional ``[low, high]``
+    inside the accepted range, ``seeds`` an optional list of seed indices (< ``n_seeds``) that
+    are varied (default: every seed). Returns the spec with defaults filled in."""
+    unknown = set(spec) - set(SAMPLE_KEYS) - {"seeds"}
+    if unknown:
+        raise ValueError(f"variation: unknown keys {sorted(unknown)}; known: "
+                         f"{list(SAMPLE_KEYS) + ['seeds']}")
+    limits = dict(zip(SAMPLE_KEYS, (MASS_SCALE_RANGE, FRICTION_RANGE, DELAY_MS_RANGE,
+                                    OBS_NOISE_RANGE), strict=True))
+    out = {"seeds": [int(k) for k in spec.get("seeds", range(n_seeds))]}
+    if any(not 0 <= k < n_seeds for k in out["seeds"]):
+        raise ValueError(f"variation: seeds must lie in [0, {n_seeds})")
+    for k in SAMPLE_KEYS:
+        if k not in spec:
+            continue
+        lo, hi = (float(x) for x in spec[k])
+        a, b = limits[k]
+        if not (np.isfinite(lo) and np.isfinite(hi) and a <= lo <= hi <= b):
+            raise ValueError(f"variation: {k} must be [low, high] within [{a}, {b}]")
+        out[k] = [lo, hi]
+    return out
+
+
+def sample(scn, seed_index, spec: dict, rng_seed: int = 0):
+    """The scenario batch ``scn`` (numpy) with variations drawn uniformly from ``spec``
+    (:func:`validate_sample_spec`) for the environments whose ``seed_index`` is in
+    ``spec["seeds"]``; the others stay nominal. Deterministic in ``rng_seed``, so an ES fitness
+    sees the same varied models every generation (and after ``--resume``)."""
+    rng = np.random.default_rng(rng_seed)
+    n = np.asarray(scn.speed).shape[0]
+    on = np.isin(np.asarray(seed_index), spec["seeds"])
+    fields = {}
+    for k in SAMPLE_KEYS:
+        u = rng.uniform(*(spec.get(k) or (0.0, 0.0)), size=n)  # drawn always: stable streams
+        if k not in spec:
+            continue
+        if k == "delay_ms":
+            steps = np.array([delay_steps(x) for x in u], dtype=np.int64)
+            fields["delay_steps"] = np.where(on, steps, np.asarray(scn.delay_steps))
+        else:
+            fields[k] = np.where(on, u, np.asarray(getattr(scn, k)))
+    return scn._replace(**fields)
+
+
 def record(scn) -> dict:
     """JSON fields describing the variation of one scenario (SI units; delay in ms as applied)."""
     return {

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mjx_walk import cli, scenario, variation
+from mjx_walk.model import RobotSpec
 from mjx_walk.policy_io import load_policy
 
 
@@ -225,3 +226,40 @@ def test_bad_flag_no_traceback_subprocess():
     lines = [ln for ln in p.stderr.strip().splitlines() if "warp" not in ln]
     assert p.returncode == 2 and len(lines) == 1 and "finite" in lines[0]
     assert "Traceback" not in p.stderr
+
+
+def test_es_variation_draws_only_the_named_seeds_within_range():
+    from mjx_walk.optim import es, problem
+
+    cfg = es.resolve_config("robust_regions")
+    cfg.update(speeds=[0.6, 1.2], slopes_deg=[-10, 0, 10])
+    scn = problem.scenarios_of(es.validate(cfg))
+    seed = np.asarray(scn.seed)
+    on = np.isin(seed, cfg["variation"]["seeds"])
+    assert on.any() and (~on).any()
+    ms, mu = np.asarray(scn.mass_scale), np.asarray(scn.friction)
+    dl, nz = np.asarray(scn.delay_steps), np.asarray(scn.obs_noise)
+    assert np.all(ms[~on] == 1.0) and np.all(dl[~on] == 0) and np.all(nz[~on] == 0.0)
+    assert np.all(mu[~on] == RobotSpec().friction)
+    assert np.all((ms[on] >= 0.85) & (ms[on] <= 1.15)) and np.unique(ms[on]).size == on.sum()
+    assert np.all((mu[on] >= 0.5) & (mu[on] <= 1.2))
+    assert np.all((dl[on] >= 0) & (dl[on] <= 3)) and np.unique(dl[on]).size > 1  # 0-12 ms
+    # The same draw every time (an ES fitness must not change between generations or resumes).
+    again = problem.scenarios_of(cfg)
+    assert np.array_equal(np.asarray(again.mass_scale), ms)
+    # No variation entry: every scenario nominal.
+    cfg2 = dict(cfg, variation=None)
+    assert all(variation.is_nominal(scenario.index(problem.scenarios_of(cfg2), i))
+               for i in range(seed.size))
+
+
+@pytest.mark.parametrize("spec, msg", [
+    ({"mass": [1, 1]}, "unknown keys"),
+    ({"delay_ms": [0, 80]}, "delay_ms"),
+    ({"friction": [1.2, 0.5]}, "friction"),
+    ({"obs_noise": [0, float("nan")]}, "obs_noise"),
+    ({"seeds": [7]}, "seeds"),
+])
+def test_es_variation_spec_rejects_bad_values(spec, msg):
+    with pytest.raises(ValueError, match=msg):
+        variation.validate_sample_spec(spec, 4)

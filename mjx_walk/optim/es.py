@@ -26,7 +26,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 
 from mjx_walk import params as P
-from mjx_walk import policy_io
+from mjx_walk import policy_io, variation
 from mjx_walk.optim import fitness as F
 from mjx_walk.optim import run_folder
 from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc.)
@@ -46,7 +46,7 @@ PRESETS: dict[str, dict] = {
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
         "seeds": 2, "push_force": [0.0, 60.0], "push_start": 4.0, "push_duration": 0.2,
         "start": ["walking", "rest"], "duration": 8.0, "weights": F.DEFAULT_WEIGHTS,
-        "tune": list(P.TUNABLE), "devices": 0, "regions": "none",
+        "tune": list(P.TUNABLE), "devices": 0, "regions": "none", "variation": None,
     },
     # The campaign behind the shipped policy (issue 10): one CMA-ES per grid speed (regions
     # "speed"), each tuning its speed knot's 40 parameters on that speed's 5 slopes x 4 seeds
@@ -58,7 +58,21 @@ PRESETS: dict[str, dict] = {
         "seeds": 4, "push_force": [0.0, 0.0, 60.0, -40.0], "push_start": 4.0,
         "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
         "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
+        "regions": "speed", "variation": None,
+    },
+    # grid_regions under issue 13's model and sensing variations: 6 seeds per cell, the last
+    # four of them (rest; walking + 60 N push; rest + 40 N backward push; walking) each with
+    # its own mass scale, friction, actuation delay and observation noise (drawn once per run,
+    # so every generation sees the same varied models).
+    "robust_regions": {
+        "strategy": "CMA_ES", "popsize": 64, "generations": 200, "sigma": 0.3,
+        "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
+        "seeds": 6, "push_force": [0.0, 0.0, 60.0, -40.0, 0.0, 0.0], "push_start": 4.0,
+        "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
+        "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
         "regions": "speed",
+        "variation": {"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [0, 12],
+                      "obs_noise": [0.0, 0.03], "seeds": [1, 2, 3, 5]},
     },
     # A few minutes on a 2-core CPU.
     "quick": {
@@ -66,7 +80,7 @@ PRESETS: dict[str, dict] = {
         "speeds": [0.6, 1.2], "slopes_deg": [0.0], "seeds": 1, "push_force": [0.0],
         "push_start": 3.0, "push_duration": 0.2, "start": "walking", "duration": 2.0,
         "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
-        "regions": "none",
+        "regions": "none", "variation": None,
     },
 }
 
@@ -104,6 +118,9 @@ def validate(cfg: dict) -> dict:
     if cfg["regions"] not in ("none", "speed"):
         raise ValueError("regions must be 'none' or 'speed'")
     region_knots(cfg)
+    cfg.setdefault("variation", None)
+    if cfg["variation"]:
+        cfg["variation"] = variation.validate_sample_spec(cfg["variation"], int(cfg["seeds"]))
     unknown = set(cfg["weights"]) - set(F.TERMS)
     if unknown:
         raise ValueError(f"unknown fitness terms {sorted(unknown)}; known: {sorted(F.TERMS)}")

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_walk import params as P
-from mjx_walk import policy_io, rollout, scenario
+from mjx_walk import policy_io, rollout, scenario, variation
 from mjx_walk.optim import fitness as F
 
 
@@ -21,6 +21,17 @@ def grid_of(cfg: dict) -> scenario.Grid:
                          push_start=float(cfg["push_start"]),
                          push_duration=float(cfg["push_duration"]),
                          start=tuple(np.atleast_1d(cfg["start"]).tolist()))
+
+
+def scenarios_of(cfg: dict) -> scenario.Scenario:
+    """The config's scenario batch (cell-major, :meth:`mjx_walk.scenario.Grid.scenarios`), with
+    the model and sensing variations of its ``variation`` entry drawn in (if any)."""
+    scn = grid_of(cfg).scenarios()
+    spec = cfg.get("variation")
+    if spec:
+        spec = variation.validate_sample_spec(spec, int(cfg["seeds"]))
+        scn = variation.sample(scn, np.asarray(scn.seed), spec)
+    return scn
 
 
 def population_sharding(n_devices: int | None = None):
@@ -83,7 +94,8 @@ class Problem:
         self.n_regions, self.dim = self.idx.shape
         self.sim = sim or rollout.Sim()
         self.duration = float(cfg["duration"])
-        self.scn = grid_of(cfg).scenarios()
+        self.scn = scenarios_of(cfg)
+        self.vary = bool(cfg.get("variation"))
         n = int(np.asarray(self.scn.speed).shape[0])
         self.n_env = n
         per = n // self.n_regions  # scenarios are speed-major: region r is a contiguous block
@@ -94,7 +106,7 @@ class Problem:
         self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape))
                                         for x in self.scn])
         self._rollout = rollout.make_batch_rollout(self.sim, self.duration, regions=True,
-                                                   jit=False)
+                                                   jit=False, vary=self.vary)
         self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
         self.weights = dict(cfg["weights"])
         self.steps_per_episode = int(round(self.duration / float(self.sim.m.opt.timestep)))
