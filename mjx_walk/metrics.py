@@ -69,6 +69,8 @@ class Acc(NamedTuple):
     knee_n: Any
     peak_speed: Any  # extreme CoM speed in the push's direction, times its sign (>= 0)
     flight_time: Any
+    prev_ctrl: Any  # (6,) torque of the previous control period, N m
+    chatter_sum: Any  # sum over control periods (after the first) of mean((dtau / tau_max)^2)
 
 
 def init(xp, com_x0, duration: float) -> Acc:
@@ -80,6 +82,7 @@ def init(xp, com_x0, duration: float) -> Acc:
         com_mark=com_x0 + z, t_mark=z + max(duration - MEAN_WINDOW_S, 0.0),
         window=z + min(duration, MEAN_WINDOW_S), work=z,
         knee_sum=z, torque_sum=z, knee_n=z, peak_speed=z - NO_PEAK, flight_time=z,
+        prev_ctrl=xp.zeros(TAU_MAX.shape) + z, chatter_sum=z,
     )
 
 
@@ -117,6 +120,9 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
         peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, push_sign * v_fw),
                             acc.peak_speed),
         flight_time=acc.flight_time + xp.where(live & flight, dt, 0.0),
+        prev_ctrl=xp.where(live, ctrl, acc.prev_ctrl),
+        chatter_sum=acc.chatter_sum + xp.where(
+            live & (acc.knee_n > 0), (((ctrl - acc.prev_ctrl) / TAU_MAX) ** 2).mean(), 0.0),
     )
 
 
@@ -172,6 +178,7 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
         "mean_stance_knee_deg": xp.rad2deg(acc.knee_sum / xp.maximum(acc.knee_n, 1.0)),
         "distance": acc.com_x - acc.com_x0,
         "torque_use": acc.torque_sum / xp.maximum(acc.knee_n, 1.0),
+        "torque_chatter": xp.sqrt(acc.chatter_sum / xp.maximum(acc.knee_n - 1.0, 1.0)),
         "flight_time_s": acc.flight_time,
         "cadence_steps_per_s": n_w / acc.window,
         "mean_step_length_m": step_len,
@@ -214,6 +221,7 @@ def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backen
         "distance_m": float(s["distance"]),
         "flight_time_s": float(s["flight_time_s"]),
         "torque_use": float(s["torque_use"]),
+        "torque_chatter": float(s["torque_chatter"]),
         "cadence_steps_per_s": float(s["cadence_steps_per_s"]),
         "mean_step_length_m": float(s["mean_step_length_m"]),
         "sim_s": float(s["sim_s"]),

@@ -106,7 +106,7 @@ def test_fitness_terms_and_weights():
     s = {"fell": np.array([False, True]), "fall_time_s": np.array([-1.0, 2.0]),
          "mean_speed": np.array([0.9, 0.0]), "cost_of_transport": np.array([0.5, 9.0]),
          "mean_stance_knee_deg": np.array([10.0, 30.0]), "torque_use": np.array([0.1, 0.2]),
-         "cadence_steps_per_s": np.array([2.0, 0.0])}
+         "cadence_steps_per_s": np.array([2.0, 0.0]), "torque_chatter": np.array([0.1, 0.0])}
     t = F.terms(s, np.array([1.0, 1.0]), duration=4.0)
     np.testing.assert_allclose(t["survival"], [1.0, 0.5])
     np.testing.assert_allclose(t["speed"], [0.9, -1.0])

@@ -115,7 +115,7 @@ def test_fitness_terms_on_synthetic_metrics():
     good = dict(fell=np.array([False]), fall_time_s=np.array([-1.0]),
                 mean_speed=np.array([1.0]), cost_of_transport=np.array([0.3]),
                 mean_stance_knee_deg=np.array([5.0]), cadence_steps_per_s=np.array([2.0]),
-                torque_use=np.array([0.05]))
+                torque_use=np.array([0.05]), torque_chatter=np.array([0.02]))
     base = F.terms(good, np.array([1.0]), 8.0)
     assert float(base["knee"][0]) == 0.0 and float(base["cadence"][0]) == 0.0
     assert float(base["speed_ok"][0]) == 1.0 and float(base["accepted"][0]) == 1.0
@@ -132,6 +132,10 @@ def test_fitness_terms_on_synthetic_metrics():
     fell = F.terms(dict(good, fell=np.array([True]), fall_time_s=np.array([2.0])),
                    np.array([1.0]), 8.0)
     assert float(fell["survival"][0]) == 0.25 and float(fell["speed_ok"][0]) == 0.0
+    assert float(base["smooth"][0]) == 0.0
+    chatter = F.terms(dict(good, torque_chatter=np.array([0.13])), np.array([1.0]), 8.0)
+    assert float(chatter["smooth"][0]) == pytest.approx(-(0.13 - F.CHATTER_OK) / 0.1)
+    assert {k for k in base if float(chatter[k][0]) != float(base[k][0])} == {"smooth"}
     total, means = F.aggregate(base, F.DEFAULT_WEIGHTS)
     assert set(means) == set(F.DEFAULT_WEIGHTS)
 
@@ -144,3 +148,29 @@ def test_speed_error_is_the_acceptance_bound():
     assert metrics.acceptance(dict(base, mean_speed=0.905))
     assert not metrics.acceptance(dict(base, mean_speed=0.895))
     assert not metrics.acceptance(dict(base, mean_speed=1.105))
+
+
+def test_torque_chatter_is_the_rms_change_per_control_period():
+    """A constant torque has no chatter (the jump from zero at the start is not counted); a
+    torque that alternates +-a about a constant every period has chatter 2a / tau_max."""
+    lim = metrics.TAU_MAX
+
+    def run(torques):
+        a = metrics.init(np, np.float64(0.0), 1.0)
+        for k, tau in enumerate(torques):
+            a = metrics.update(
+                np, a, t=np.float64(0.004 * (k + 1)), dt=0.004, com_x=np.float64(0.0),
+                v_fw=np.float64(0.0), fell_now=np.bool_(False), touchdown=np.bool_(False),
+                foothold=np.float64(0.0), ctrl=tau, qd_act=np.zeros(6),
+                stance_knee=np.float64(0.0), flight=np.bool_(False), push_start=1e9)
+        return float(metrics.summarize(np, a, speed_cmd=0.6, push_start=1e9, push_force=0.0,
+                                       total_mass=30.0)["torque_chatter"])
+
+    const = 0.5 * lim
+    assert run([const] * 50) == 0.0
+    amp = 0.05 * lim
+    alt = [const + (amp if k % 2 else -amp) for k in range(50)]
+    assert run(alt) == pytest.approx(0.1)
+    # Only the joints that jump count, averaged over the six.
+    one = [const + np.eye(6)[0] * (amp if k % 2 else -amp) for k in range(50)]
+    assert run(one) == pytest.approx(0.1 / np.sqrt(6))

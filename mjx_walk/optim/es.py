@@ -69,7 +69,7 @@ PRESETS: dict[str, dict] = {
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
         "seeds": 6, "push_force": [0.0, 0.0, 60.0, -40.0, 0.0, 0.0], "push_start": 4.0,
         "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
-        "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
+        "weights": dict(F.DEFAULT_WEIGHTS, smooth=1.0), "tune": list(P.TUNABLE), "devices": 0,
         "regions": "speed",
         "variation": {"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [0, 12],
                       "obs_noise": [0.0, 0.03], "seeds": [1, 2, 3, 5]},

@@ -21,6 +21,11 @@ CADENCE_OK = 2.3  # steps/s free of cost (the acceptance bound is 2.5)
 # Grieve & Gear 1966, Dean 1965). Regions are tuned apart, so this prior is what keeps the step
 # length rising from one speed to the next.
 HUMAN_CADENCE = (1.0, 0.65)  # steps/s = a + b v
+# Torque chatter (metrics ``torque_chatter``: RMS change of the torque per 4 ms control period, /
+# limit) free of cost. Gains at the edge of the sampled loop's stability make the torques jump
+# every period (the shipped policy: about 0.1-0.15 at the hips and knees), and such a loop breaks
+# under any actuation delay (issue 13).
+CHATTER_OK = 0.03
 
 DEFAULT_WEIGHTS = {
     "survival": 3.0,  # fraction of the episode before a fall
@@ -32,6 +37,7 @@ DEFAULT_WEIGHTS = {
     "cadence": 1.0,  # minus the cadence beyond CADENCE_OK, per step/s
     "torque": 0.3,  # minus the mean squared normalised joint torque
     "human_cadence": 0.7,  # minus |cadence - HUMAN_CADENCE(v)|, per step/s
+    "smooth": 0.0,  # minus the torque chatter beyond CHATTER_OK, per 0.1 (robust_regions: 1.0)
 }
 
 
@@ -79,9 +85,15 @@ def _torque(s, cmd, duration, xp):
     return -s["torque_use"]
 
 
+def _smooth(s, cmd, duration, xp):
+    c = xp.where(s["fell"], CHATTER_OK + 0.2, s["torque_chatter"])
+    return -xp.maximum(c - CHATTER_OK, 0.0) / 0.1
+
+
 TERMS = {"survival": _survival, "speed": _speed, "speed_ok": _speed_ok, "accepted": _accepted,
          "cot": _cot,
-         "knee": _knee, "cadence": _cadence, "torque": _torque, "human_cadence": _human_cadence}
+         "knee": _knee, "cadence": _cadence, "torque": _torque, "human_cadence": _human_cadence,
+         "smooth": _smooth}
 
 
 def terms(summary: dict, speed_cmd: Any, duration: float) -> dict:
