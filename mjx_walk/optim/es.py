@@ -60,14 +60,15 @@ PRESETS: dict[str, dict] = {
         "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
         "regions": "speed", "variation": None,
     },
-    # grid_regions under issue 13's model and sensing variations: 6 seeds per cell, the last
-    # four of them (rest; walking + 60 N push; rest + 40 N backward push; walking) each with
-    # its own mass scale, friction, actuation delay and observation noise (drawn once per run,
-    # so every generation sees the same varied models).
+    # grid_regions under issue 13's model and sensing variations: 6 seeds per cell, four of
+    # them (rest; walking + 30 N s forward push; rest + 20 N s backward push (issue 13's
+    # every-phase target); walking) each with its own mass scale, friction, actuation delay and
+    # observation noise (drawn once per run, so every generation sees the same varied models),
+    # and the torque-chatter term on (a chattering loop is what a delay breaks).
     "robust_regions": {
         "strategy": "CMA_ES", "popsize": 64, "generations": 200, "sigma": 0.3,
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
-        "seeds": 6, "push_force": [0.0, 0.0, 60.0, -40.0, 0.0, 0.0], "push_start": 4.0,
+        "seeds": 6, "push_force": [0.0, 0.0, 150.0, -100.0, 0.0, 0.0], "push_start": 4.0,
         "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
         "weights": dict(F.DEFAULT_WEIGHTS, smooth=1.0), "tune": list(P.TUNABLE), "devices": 0,
         "regions": "speed",
