@@ -103,9 +103,6 @@ def _terrain_arg(a):
         t = terrain.parse(text)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    if getattr(a, "backend", "cpu") != "cpu":
-        raise UsageError("--terrain runs on --backend cpu only (MJX step terrain is not built "
-                         "yet)")
     if getattr(a, "controller", "descriptive") != "descriptive":
         raise UsageError("--terrain needs --controller descriptive")
     return t
@@ -188,6 +185,8 @@ def _replay(a) -> dict:
         a.controller = kind  # the file's MLP residual on top of its descriptive policy
         if _varies([scn]):
             raise UsageError("a descriptive+mlp policy runs without model/sensing variations")
+        if ter is not None and a.backend == "mjx":
+            raise UsageError("--terrain with a descriptive+mlp policy runs on --backend cpu only")
     # MuJoCo reads MUJOCO_GL once, when first imported: choose before anything imports it.
     if outs["video"] and not _choose_gl(fallback_gif):
         outs["video"], outs["gif"] = None, fallback_gif
@@ -244,10 +243,14 @@ def _replay(a) -> dict:
 
             summary, acc, logs = walk_env.replay(params, meta["mlp"], scn, a.duration)
         else:
-            summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]))
+            summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]),
+                                                terrain=ter)
         result = metrics.to_json(summary, acc, scn, duration=a.duration, backend="mjx",
                                  controller=a.controller, policy=str(a.policy),
                                  wall_s=time.perf_counter() - t0)
+        from mjx_walk import terrain
+
+        result.update(terrain.record(ter))  # as cpu.replay_json
         trace = logs
     ids = None
     if outs["snapshots"] or outs["gif"]:
@@ -374,11 +377,11 @@ def cmd_grid(a) -> int:
              for v, s, st, k in combos]
     t0 = time.perf_counter()
     if a.backend == "mjx":
-        from mjx_walk import metrics, rollout
+        from mjx_walk import metrics, rollout, terrain
 
         batch = scenario.stack(cells)
         res = rollout.evaluate({k: v[None] for k, v in params.items()}, batch, a.duration,
-                               vary=_varies(cells))
+                               vary=_varies(cells), terrain=ter)
         wall = time.perf_counter() - t0
         results = []
         for i, c in enumerate(cells):
@@ -386,6 +389,7 @@ def cmd_grid(a) -> int:
             results.append(metrics.to_json(summ, None, c, duration=a.duration, backend="mjx",
                                            controller="descriptive", policy=str(a.policy),
                                            wall_s=wall, lists=False))
+            results[-1].update(terrain.record(ter))  # as cpu.replay_json
     else:
         from multiprocessing import get_context
 
@@ -656,7 +660,7 @@ def _variation_flags(p, ranges: bool = False):
 def _terrain_flag(p):
     p.add_argument("--terrain", default=None,
                    help="steps:H@X[,H@X...]: the ground steps up by H m (negative: down, "
-                        "|H| <= 0.1) at X m from the start (--backend cpu)")
+                        "|H| <= 0.1) at X m from the start (MJX: one terrain for the batch)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -57,16 +57,11 @@ class Runner:
     def __init__(self, spec: robot.RobotSpec | None = None, terrain=None):
         """``terrain``: a :class:`mjx_walk.terrain.Terrain` (step terrain built into the model)
         or None (flat)."""
-        self.spec = spec or robot.RobotSpec()
-        self.terrain = terrain if terrain is not None and terrain.steps else None
-        if self.terrain is None:
-            self.m = robot.load_model(spec)
-        else:
-            from mjx_walk import terrain as T
+        from mjx_walk import terrain as T
 
-            self.m = mujoco.MjModel.from_xml_string(
-                T.add_to_mjcf(robot.build_mjcf(self.spec), self.terrain))
-        self.ground = None if self.terrain is None else self.terrain.arrays()
+        self.spec = spec or robot.RobotSpec()
+        self.terrain = T.nonflat(terrain)
+        self.m, self.ground = T.load_model(spec, self.terrain)
         self.d = mujoco.MjData(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
         self.var = variation.CpuModelVariation(self.m)

@@ -7,6 +7,8 @@ over policy parameters x scenarios, reduced to per-episode metrics on device.
   state is discarded and the environment marked fallen, so a diverged environment never
   contaminates the others (vmapped environments share no arithmetic).
 * The controller and metric code are the same functions the CPU runner calls, under jax.numpy.
+* Step terrain (:mod:`mjx_walk.terrain`) is part of the model (its geoms), so one terrain per
+  :class:`Sim` and compile; the flat floor (no terrain) compiles exactly the rollout without it.
 """
 
 from __future__ import annotations
@@ -21,15 +23,21 @@ from mujoco import mjx
 
 from mjx_walk import episode, variation
 from mjx_walk import model as robot
+from mjx_walk import terrain as T
 from mjx_walk.scenario import Scenario
 
 
 class Sim:
-    """The compiled robot on device: mjx.Model, index tables, initial states."""
+    """The compiled robot on device: mjx.Model, index tables, initial states.
 
-    def __init__(self, spec: robot.RobotSpec | None = None):
+    ``terrain``: a :class:`mjx_walk.terrain.Terrain` built into the model (its geoms: one
+    compile per terrain) and sensed through ``ground``, as in :class:`mjx_walk.cpu.Runner`;
+    None (or no steps) is the flat floor and today's model and compiled rollout."""
+
+    def __init__(self, spec: robot.RobotSpec | None = None, terrain: T.Terrain | None = None):
         self.spec = spec or robot.RobotSpec()
-        self.m = robot.load_model(spec)
+        self.terrain = T.nonflat(terrain)
+        self.m, self.ground = T.load_model(spec, self.terrain)
         self.mx = mjx.put_model(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
 
@@ -57,7 +65,7 @@ def _freeze(pred, d_old, d_new):
 
 
 def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data, scn: Scenario,
-                 t, dt: float, *, hist=None, step=None):
+                 t, dt: float, *, hist=None, step=None, ground=None):
     """One control period of ONE environment: observe, run the controller, apply slope gravity
     and the push, integrate ``episode.CTRL_SUBSTEPS`` physics steps. The rollout's scan and the
     Playground-style environment both call this (one source for the closed loop).
@@ -71,8 +79,11 @@ def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data,
     scenario's observation noise; ``hist`` ((MAX_DELAY_STEPS + 1, 6) torque history,
     :func:`mjx_walk.variation.init_history`) turns on its actuation delay, and then the result
     has a 7th element, the next history. ``ctrl`` is the command; ``d_next.ctrl`` what acted.
+    ``ground``: the step terrain's ``(xs, hs)`` (:attr:`Sim.ground`, as jax arrays) for
+    :func:`mjx_walk.episode.act` (``mx`` must be the model built with that terrain).
     """
-    obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt, noise_step=step)
+    obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt, noise_step=step,
+                                       ground=ground)
     applied = ctrl
     if hist is not None:
         hist, applied = variation.delay(jnp, hist, ctrl, scn.delay_steps)
@@ -93,9 +104,11 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = Fa
     ``vary=True`` applies the scenario's model and sensing variations (mass scale, friction,
     delay, observation noise: :mod:`mjx_walk.variation`), each environment its own; with the
     default False they are ignored (mass scale still scales the slope force) and the compiled
-    rollout is today's.
+    rollout is today's. A :class:`Sim` with a terrain senses its ground every control step.
     """
     mx, mc = sim.mx, sim.mc
+    ground = (None if sim.ground is None
+              else tuple(jnp.asarray(a, jnp.float32) for a in sim.ground))
     dt = float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS
     n = int(round(duration / dt))
 
@@ -112,11 +125,12 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = Fa
             t_now = i * dt
             if vary:
                 obs, ctrl, cs2, info, d2, finite, hist2 = control_step(
-                    mxv, mc, p, cs, d, scn, t_now, dt, hist=hist, step=i)
+                    mxv, mc, p, cs, d, scn, t_now, dt, hist=hist, step=i, ground=ground)
                 ctrl = d2.ctrl  # what acted (delayed), for the work and torque metrics
                 hist2 = _select(acc.fell, hist, hist2)
             else:
-                obs, ctrl, cs2, info, d2, finite = control_step(mx, mc, p, cs, d, scn, t_now, dt)
+                obs, ctrl, cs2, info, d2, finite = control_step(mx, mc, p, cs, d, scn, t_now, dt,
+                                                                ground=ground)
                 hist2 = hist
             acc2 = episode.record(jnp, acc, obs, ctrl, info, scn, t_now + dt, dt,
                                   d2.qvel[3:9], diverged=~finite)
@@ -154,17 +168,20 @@ def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
 
 
 @functools.lru_cache(maxsize=4)
-def _cached(duration: float, vary: bool = False):
-    sim = Sim()
+def _cached(duration: float, vary: bool = False, terrain: T.Terrain | None = None):
+    sim = Sim(terrain=terrain)
     return sim, make_batch_rollout(sim, duration, vary=vary)
 
 
 def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None = None,
-             fn: Callable | None = None, vary: bool = False) -> dict:
+             fn: Callable | None = None, vary: bool = False,
+             terrain: T.Terrain | None = None) -> dict:
     """Evaluate a population of parameter sets on a scenario batch; numpy (P, S) metrics.
-    ``vary=True`` applies the scenarios' model and sensing variations."""
+    ``vary=True`` applies the scenarios' model and sensing variations; ``terrain`` (one for
+    the whole batch) builds the model with that step terrain (ignored with ``sim`` and ``fn``,
+    which carry their own)."""
     if sim is None or fn is None:
-        sim, fn = _cached(float(duration), bool(vary))
+        sim, fn = _cached(float(duration), bool(vary), T.nonflat(terrain))
     q, v = sim.initial_states(scn)
     scn_j = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])
     p_j = {k: jnp.asarray(np.asarray(a), dtype=jnp.float32) for k, a in params_P.items()}
@@ -173,8 +190,9 @@ def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None 
 
 
 @functools.lru_cache(maxsize=4)
-def _replay_fn(duration: float, log_every: int, vary: bool = False):
-    sim = Sim()
+def _replay_fn(duration: float, log_every: int, vary: bool = False,
+               terrain: T.Terrain | None = None):
+    sim = Sim(terrain=terrain)
     return sim, jax.jit(episode_fn(sim, duration, log_every=log_every, vary=vary))
 
 
@@ -186,10 +204,10 @@ class _Logs:
 
 
 def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5, *,
-           vary: bool = False):
+           vary: bool = False, terrain: T.Terrain | None = None):
     """One scenario through MJX: (summary, acc, logs) as numpy (``vary``: apply its model and
-    sensing variations)."""
-    sim, fn = _replay_fn(float(duration), log_every, bool(vary))
+    sensing variations; ``terrain``: on that step terrain)."""
+    sim, fn = _replay_fn(float(duration), log_every, bool(vary), T.nonflat(terrain))
     q, v = sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
     p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
     s = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])

@@ -115,6 +115,28 @@ def ground_z(xp, xs, hs):
     return lambda x: height(xp, xs, hs, x)
 
 
+def nonflat(terrain: Terrain | None) -> Terrain | None:
+    """``terrain``, or None where it is flat (None or no steps)."""
+    return terrain if terrain is not None and terrain.steps else None
+
+
+def load_model(spec=None, terrain: Terrain | None = None):
+    """``(mujoco.MjModel, ground)``: the robot (``spec``: a :class:`mjx_walk.model.RobotSpec`,
+    None = default) on ``terrain``, and the ground arrays :func:`mjx_walk.episode.act` takes as
+    ``ground=`` (:meth:`Terrain.arrays`). Flat (None or no steps): ``robot.load_model(spec)``
+    and ground None. Both runners build their model here (:class:`mjx_walk.cpu.Runner`,
+    :class:`mjx_walk.rollout.Sim`)."""
+    import mujoco
+
+    from mjx_walk import model as robot
+
+    terrain = nonflat(terrain)
+    if terrain is None:
+        return robot.load_model(spec), None
+    xml = add_to_mjcf(robot.build_mjcf(spec or robot.RobotSpec()), terrain)
+    return mujoco.MjModel.from_xml_string(xml), terrain.arrays()
+
+
 def record(terrain: Terrain | None) -> dict:
     """JSON fields of a run's terrain: the spec ('' = flat) and its steps."""
     t = terrain or Terrain()

@@ -1,5 +1,6 @@
 """Robustness machinery (issue 13): model and sensing variations in both runners, the basin
-command, bad flag values. Small: 1-5 s episodes, one MJX compile."""
+command, step terrain on both backends, bad flag values. Small: 1-5 s episodes, one MJX compile
+per rollout kind (variations; terrain replay; terrain grid)."""
 
 import json
 import subprocess
@@ -196,12 +197,53 @@ def test_terrain_walk_records_and_senses_the_ground(tmp_path):
     assert len(on) >= 2 and r["footholds_x"][-1] > 4.5
 
 
+def test_terrain_mjx_replay_matches_cpu(policy):
+    """A 3 cm step-up at 1 m, 0.65 m/s from a walking start, 4 s: the MJX replay (model with
+    the terrain's geoms, ground sensed through ``ground``) agrees with plain MuJoCo, and the
+    robot walked onto the step (footholds past it, the feet resting on its top)."""
+    from mjx_walk import cpu, rollout, terrain
+
+    t = terrain.parse("steps:0.03@1.0")
+    scn = scenario.make(0.65, 0, None, "walking", 0)
+    c, c_acc, tr = cpu.Runner(terrain=t).run(policy, scn, 4.0, trace=True)
+    m, m_acc, _ = rollout.replay(policy, scn, 4.0, terrain=t)
+    assert rollout._replay_fn(4.0, 5, False, t)[0].terrain == t  # the cache keys on it
+    assert not c["fell"] and not bool(m["fell"])
+    assert int(m["steps"]) == c["steps"]
+    assert float(m["mean_speed"]) == pytest.approx(c["mean_speed"], rel=0.01)
+    assert float(m["distance"]) == pytest.approx(c["distance"], abs=1e-3)
+    n = c["steps"]
+    fc = np.asarray(c_acc.td_foot)[:n]
+    np.testing.assert_allclose(np.asarray(m_acc.td_foot)[:n], fc, atol=1e-3)
+    assert (fc > 1.05).sum() >= 2  # touchdowns on the step
+    # the feet past the step stand on its top: the lowest heel/toe sphere centre (r = 0.02 m;
+    # the soft contact lets it sink up to ~14 mm, as on the floor) is above the step's top
+    g = tr.geom.reshape(-1, 3)  # every heel/toe sphere centre at every control step
+    on = g[g[:, 0] > 1.1, 2]
+    assert len(on) and 0.03 < on.min() < 0.05
+    # the step changed the walk (an MJX run that ignored it would not match)
+    flat, _, _ = cpu.Runner().run(policy, scn, 4.0)
+    assert abs(flat["distance"] - c["distance"]) > 1e-2 or flat["steps"] != c["steps"]
+
+
+def test_terrain_mjx_grid_records_it(tmp_path):
+    out = tmp_path / "g.json"
+    assert cli.main(["grid", "--backend", "mjx", "--speeds", "0.65", "--slopes", "0",
+                     "--duration", "2", "--terrain", "steps:0.03@1.0", "--json", str(out)]) == 0
+    (r,) = json.loads(out.read_text())
+    assert r["backend"] == "mjx" and r["terrain"] == "steps:0.03@1"  # Terrain.spec
+    assert r["terrain_steps"] == [{"height_m": 0.03, "at_m": 1.0}]
+    assert not r["fell"] and r["steps"] >= 2
+
+
 @pytest.mark.parametrize("args,msg", [
     (["replay", "--terrain", "steps:0.2@2"], "|H| <= 0.1"),
     (["replay", "--terrain", "stairs"], "--terrain must be steps:"),
     (["replay", "--terrain", "steps:0.05@nan"], "non-finite"),
     (["replay", "--terrain", "steps:0.05@3,0.02@2"], "must increase"),
-    (["replay", "--terrain", "steps:0.05@2", "--backend", "mjx"], "--backend cpu only"),
+    (["replay", "--terrain", "steps:0.05", "--backend", "mjx"], "is not H@X"),
+    (["grid", "--terrain", "steps:-0.2@2", "--backend", "mjx"], "|H| <= 0.1"),
+    (["replay", "--terrain", "steps:0.05@2", "--controller", "lipm"], "--controller descriptive"),
     (["replay", "--mass-scale", "3"], "--mass-scale must be in"),
     (["replay", "--friction", "nan"], "finite"),
     (["replay", "--delay-ms", "-4"], "--delay-ms must be in"),
