@@ -341,8 +341,15 @@ def _grid_cell_cpu(job):
 
     params, scn, duration, policy = job[:4]
     ter = job[4] if len(job) > 4 else None
+    mlp = job[5] if len(job) > 5 else None
     runner = cpu.Runner(terrain=ter)
-    r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
+    if mlp is None:
+        r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
+    else:  # the file's MLP residual on top of its descriptive policy, as replay runs it
+        from mjx_walk.residual import MLP, CpuAgent
+
+        r, _ = cpu.replay_json(runner, CpuAgent(params, MLP(mlp)), scn, duration,
+                               policy=policy, controller="descriptive+mlp")
     return r
 
 
@@ -367,6 +374,11 @@ def cmd_grid(a) -> int:
     var = _variation_args(a, ranges=True)
     ter = _terrain_arg(a)
     params, meta, kind = _load(a.policy)
+    mlp = meta["mlp"] if kind == "descriptive+mlp" else None
+    if mlp is not None and a.backend == "mjx":  # the batched rollout has no residual network
+        raise UsageError("grid with a descriptive+mlp policy runs on --backend cpu only")
+    if mlp is not None and var:
+        raise UsageError("a descriptive+mlp policy runs without model/sensing variations")
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
     combos = [(float(v), float(s), st, k) for v in speeds for s in slopes for st in starts
@@ -393,7 +405,7 @@ def cmd_grid(a) -> int:
     else:
         from multiprocessing import get_context
 
-        jobs = [(params, c, a.duration, str(a.policy), ter) for c in cells]
+        jobs = [(params, c, a.duration, str(a.policy), ter, mlp) for c in cells]
         with get_context("spawn").Pool(a.workers or os.cpu_count()) as pool:
             results = pool.map(_grid_cell_cpu, jobs)
         for r in results:

@@ -198,3 +198,33 @@ def test_quick_ppo_improves_its_eval_return(tmp_path):
         (x["iteration"], x["eval_return"], x["walked"]) for x in rows]
     assert (tmp_path / "run" / "policy.npz").exists()
     assert (tmp_path / "run" / "config.json").exists()
+
+
+def test_grid_of_an_mlp_policy_runs_its_residual(cfg, tmp_path, capsys):
+    """`grid` of a descriptive+mlp file runs the file's MLP on top of its descriptive policy (it
+    used to drop the MLP and grade the base policy); the MJX grid, which has no residual
+    network, refuses with exit 2."""
+    import json
+
+    from mjx_walk import cli, cpu
+
+    path = tmp_path / "mlp.npz"
+    ppo.save_mlp_policy(path, policy_io.load_policy(policy_io.SHIPPED)[0],
+                        _random_params(cfg, gain=0.05), cfg, {"test": True})
+    out = tmp_path / "grid.json"
+    assert cli.main(["grid", "--backend", "cpu", "--workers", "1", "--speeds", "0.8",
+                     "--slopes", "0", "--duration", "3", "--policy", str(path),
+                     "--json", str(out)]) == 0
+    r = json.loads(out.read_text())[0]
+    assert r["controller"] == "descriptive+mlp"
+    base, meta, _ = policy_io.load_policy(path)
+    scn = scenario.make(0.8, 0.0, None, "walking", 0)
+    want, _ = cpu.replay_json(cpu.Runner(), residual.CpuAgent(base, residual.MLP(meta["mlp"])),
+                              scn, 3.0, policy=str(path))
+    plain, _ = cpu.replay_json(cpu.Runner(), base, scn, 3.0, policy=str(path))
+    assert r["mean_speed"] == want["mean_speed"] and r["distance_m"] == want["distance_m"]
+    assert r["distance_m"] != plain["distance_m"]  # the residual changed the walk
+    capsys.readouterr()
+    assert cli.main(["grid", "--backend", "mjx", "--speeds", "0.8", "--slopes", "0",
+                     "--duration", "1", "--policy", str(path)]) == 2
+    assert "cpu only" in capsys.readouterr().err
