@@ -50,7 +50,8 @@ def _job(args):
     r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed), duration,
                            policy="sweep")
     keep = ("fell", "fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
-            "cadence_steps_per_s", "mean_step_length_m", "torque_use", "speed_cmd", "slope_deg")
+            "cadence_steps_per_s", "mean_step_length_m", "torque_use", "torque_chatter",
+            "speed_cmd", "slope_deg")
     return dict({k: r[k] for k in keep}, i=i, j=j, combo=combo, start=start, seed=seed,
                 accepted=acceptance(r))
 
@@ -79,13 +80,7 @@ def _init():
 
 
 def score(runs: list[dict], duration: float) -> float:
-    s = {k: np.array([r[k] if r[k] is not None else -1.0 for r in runs], dtype=float)
-         for k in ("fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
-                   "cadence_steps_per_s", "torque_use")}
-    s["fell"] = np.array([r["fell"] for r in runs])
-    t = F.terms(s, np.array([r["speed_cmd"] for r in runs]), duration)
-    total, _ = F.aggregate(t, F.DEFAULT_WEIGHTS)
-    return float(total)
+    return F.of_runs(runs, duration)
 
 
 def main() -> None:

@@ -108,3 +108,20 @@ def aggregate(term_values: dict, weights: dict, axis: int = -1) -> tuple[Any, di
     means = {k: xp.mean(v, axis=axis) for k, v in term_values.items()}
     total = sum(weights.get(k, 0.0) * means[k] for k in means)
     return total, means
+
+
+RUN_KEYS = ("fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
+            "cadence_steps_per_s", "torque_use", "torque_chatter")
+
+
+def of_runs(runs: list[dict], duration: float, weights: dict | None = None) -> float:
+    """The fitness of a set of ``replay`` JSON runs (the plain-MuJoCo sweeps' score): the same
+    terms and weights as the ES, averaged over the runs."""
+    import numpy as np
+
+    s = {k: np.array([r[k] if r[k] is not None else -1.0 for r in runs], dtype=float)
+         for k in RUN_KEYS}
+    s["fell"] = np.array([r["fell"] for r in runs])
+    t = terms(s, np.array([r["speed_cmd"] for r in runs]), duration)
+    total, _ = aggregate(t, DEFAULT_WEIGHTS if weights is None else weights)
+    return float(total)
