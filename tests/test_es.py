@@ -184,3 +184,22 @@ def test_export_is_exactly_the_runs_best(tmp_path, default_params, with_base):
     start = base if with_base else policy_io.load_policy(policy_io.SHIPPED)[0]
     assert not np.array_equal(got["st_knee"], default_params["st_knee"]) or with_base
     np.testing.assert_array_equal(got["vel_gain"], start["vel_gain"])  # untuned: from the start
+
+
+def test_midpoint_scenarios_blend_the_region_with_its_neighbours():
+    """``midpoints``: every speed's block also holds the speeds halfway to its neighbour knots
+    (mirrored at the ends), all slopes x the first N seeds, and the regions stay equal blocks."""
+    from mjx_walk.optim import problem
+
+    cfg = es.validate(dict(es.resolve_config("grid_regions"), speeds=[0.2, 1.4, 2.0],
+                           slopes_deg=[-10, 0, 10], seeds=4, midpoints=2))
+    scn = problem.scenarios_of(cfg)
+    v = np.asarray(scn.speed).reshape(3, -1)
+    assert v.shape == (3, 3 * 4 + 2 * 3 * 2)
+    np.testing.assert_allclose(v[0, 12:], 0.3)
+    np.testing.assert_allclose(np.sort(np.unique(v[1, 12:])), [1.3, 1.5])
+    np.testing.assert_allclose(v[2, 12:], 1.9)
+    assert np.all(v[:, :12] == np.array([0.2, 1.4, 2.0])[:, None])
+    assert set(np.asarray(scn.seed).reshape(3, -1)[:, 12:].ravel()) == {0, 1}
+    with pytest.raises(ValueError, match="midpoints"):
+        es.validate(dict(cfg, regions="none"))

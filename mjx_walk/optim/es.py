@@ -46,7 +46,7 @@ PRESETS: dict[str, dict] = {
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
         "seeds": 2, "push_force": [0.0, 60.0], "push_start": 4.0, "push_duration": 0.2,
         "start": ["walking", "rest"], "duration": 8.0, "weights": F.DEFAULT_WEIGHTS,
-        "tune": list(P.TUNABLE), "devices": 0, "regions": "none", "variation": None,
+        "tune": list(P.TUNABLE), "devices": 0, "regions": "none", "variation": None, "midpoints": 0,
     },
     # The campaign behind the shipped policy (issue 10): one CMA-ES per grid speed (regions
     # "speed"), each tuning its speed knot's 40 parameters on that speed's 5 slopes x 4 seeds
@@ -58,20 +58,22 @@ PRESETS: dict[str, dict] = {
         "seeds": 4, "push_force": [0.0, 0.0, 60.0, -40.0], "push_start": 4.0,
         "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
         "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
-        "regions": "speed", "variation": None,
+        "regions": "speed", "variation": None, "midpoints": 0,
     },
     # grid_regions under issue 13's model and sensing variations: 6 seeds per cell, four of
     # them (rest; walking + 30 N s forward push; rest + 20 N s backward push (issue 13's
     # every-phase target); walking) each with its own mass scale, friction, actuation delay and
     # observation noise (drawn once per run, so every generation sees the same varied models),
-    # and the torque-chatter term on (a chattering loop is what a delay breaks).
+    # and the torque-chatter term on (a chattering loop is what a delay breaks); plus the
+    # speeds halfway to the neighbouring knots (walking and rest, nominal), where the region's
+    # knot is blended with its neighbours' (issue 10: as good between the grid points).
     "robust_regions": {
         "strategy": "CMA_ES", "popsize": 64, "generations": 200, "sigma": 0.3,
         "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
         "seeds": 6, "push_force": [0.0, 0.0, 150.0, -100.0, 0.0, 0.0], "push_start": 4.0,
         "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
         "weights": dict(F.DEFAULT_WEIGHTS, smooth=1.0), "tune": list(P.TUNABLE), "devices": 0,
-        "regions": "speed",
+        "regions": "speed", "midpoints": 2,
         "variation": {"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [0, 12],
                       "obs_noise": [0.0, 0.03], "seeds": [1, 2, 3, 5]},
     },
@@ -81,7 +83,7 @@ PRESETS: dict[str, dict] = {
         "speeds": [0.6, 1.2], "slopes_deg": [0.0], "seeds": 1, "push_force": [0.0],
         "push_start": 3.0, "push_duration": 0.2, "start": "walking", "duration": 2.0,
         "weights": F.DEFAULT_WEIGHTS, "tune": list(P.TUNABLE), "devices": 0,
-        "regions": "none", "variation": None,
+        "regions": "none", "variation": None, "midpoints": 0,
     },
 }
 
@@ -120,6 +122,11 @@ def validate(cfg: dict) -> dict:
         raise ValueError("regions must be 'none' or 'speed'")
     region_knots(cfg)
     cfg.setdefault("variation", None)
+    cfg.setdefault("midpoints", 0)
+    if int(cfg["midpoints"]) < 0 or int(cfg["midpoints"]) > int(cfg["seeds"]):
+        raise ValueError("midpoints must be in 0..seeds")
+    if int(cfg["midpoints"]) and cfg["regions"] != "speed":
+        raise ValueError("midpoints needs regions 'speed'")
     if cfg["variation"]:
         cfg["variation"] = variation.validate_sample_spec(cfg["variation"], int(cfg["seeds"]))
     unknown = set(cfg["weights"]) - set(F.TERMS)

@@ -6,6 +6,8 @@ Shared by the ES loop (:mod:`mjx_walk.optim.es`) and the gradient refinement
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,10 +25,36 @@ def grid_of(cfg: dict) -> scenario.Grid:
                          start=tuple(np.atleast_1d(cfg["start"]).tolist()))
 
 
+def midpoint_speeds(v: float) -> tuple[float, float]:
+    """The two speeds halfway to the neighbouring speed knots of knot speed ``v`` (mirrored at
+    the ends of the knot range: 0.2 m/s -> (0.3, 0.3))."""
+    knots = np.asarray(P.SPEED_KNOTS)
+    i = int(np.argmin(np.abs(knots - v)))
+    lo = 0.5 * (knots[i] + knots[i - 1]) if i > 0 else 0.5 * (knots[i] + knots[i + 1])
+    hi = 0.5 * (knots[i] + knots[i + 1]) if i + 1 < knots.size else lo
+    return round(float(lo), 6), round(float(hi), 6)
+
+
 def scenarios_of(cfg: dict) -> scenario.Scenario:
     """The config's scenario batch (cell-major, :meth:`mjx_walk.scenario.Grid.scenarios`), with
-    the model and sensing variations of its ``variation`` entry drawn in (if any)."""
-    scn = grid_of(cfg).scenarios()
+    the model and sensing variations of its ``variation`` entry drawn in (if any).
+
+    ``midpoints: N`` (> 0, ``regions: "speed"`` only) adds to each speed's block the speeds
+    halfway to its neighbouring knots (:func:`midpoint_speeds`) at every slope with the first N
+    seeds: there the region's candidate knot is blended with its neighbour's base values, so the
+    fitness asks for a policy that stays good between the grid points (issue 10)."""
+    g = grid_of(cfg)
+    n_mid = int(cfg.get("midpoints") or 0)
+    if n_mid and cfg.get("regions", "none") == "speed":
+        blocks = []
+        for v in g.speeds:
+            mids = midpoint_speeds(v)
+            blocks.append(dataclasses.replace(g, speeds=(v,)).scenarios())
+            blocks.append(dataclasses.replace(g, speeds=mids, seeds=n_mid).scenarios())
+        scn = scenario.Scenario(*[np.concatenate([np.asarray(getattr(b, f)) for b in blocks])
+                                  for f in scenario.Scenario._fields])
+    else:
+        scn = g.scenarios()
     spec = cfg.get("variation")
     if spec:
         spec = variation.validate_sample_spec(spec, int(cfg["seeds"]))
