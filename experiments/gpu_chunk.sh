@@ -20,3 +20,12 @@ if [ -n "${BENCH:-}" ]; then
 python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -5
 cp runs/grid_campaign/{policy.npz,metrics.csv,chunks.jsonl,config.json} "$OUT/" 2>/dev/null
 tail -3 runs/grid_campaign/metrics.csv | cut -c1-400
+# optional: EVAL=1 grades the chunk's policy on this card with the MJX grid (all 300 nominal runs,
+# 20 s; and issue 13's combined variation, 10 s, walking start), JSON in $OUT
+if [ -n "${EVAL:-}" ] && [ -f runs/grid_campaign/policy.npz ]; then
+  python3 -m mjx_walk.cli grid --backend mjx --policy runs/grid_campaign/policy.npz --start both \
+    --seeds 3 --duration 20 --json "$OUT/grid_nominal.json" 2>&1 | tail -1
+  python3 -m mjx_walk.cli grid --backend mjx --policy runs/grid_campaign/policy.npz \
+    --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 --duration 10 \
+    --json "$OUT/grid_varied.json" 2>&1 | tail -1
+fi
