@@ -8,18 +8,20 @@ throws the robot over. The PD gains are per speed knot (``sched`` entries), and 
 knot speed uses only its knot's gains, so every knot is searched on its own: each candidate
 multiplies the knot's gains by the factors of one combination (``COMBOS``; the base, all
 factors 1, is always a candidate, and only candidates that accept at least as many nominal runs
-as the base compete, so a pick never trades nominal walking for robustness) and is scored with the ES fitness terms (``mjx_walk.optim.fitness``, the ``robust_regions`` weights:
-torque chatter counts) on the knot's slopes x (walking, rest) x (nominal, varied: mass, friction,
+as the base compete, so a pick never trades nominal walking for robustness) and is scored with
+the ES fitness terms (``mjx_walk.optim.fitness``, the ``robust_regions`` weights: torque chatter
+counts) on the knot's slopes x (walking, rest) x (nominal, varied: mass, friction,
 delay, observation noise drawn per run).
 
     python experiments/gain_sweep.py --base POLICY.npz --out experiments/results/gain_sweep
         [--speeds 0.2,0.6] [--duration 8] [--workers 2] [--delay-ms 4:10]
 
-Writes ``OUT/sweep.json`` (every run, the picks) and ``OUT/policy.npz`` (the base with the
-picked gains).
+Writes ``OUT/sweep.json`` (per knot x combination: score, acceptance, chatter; the picks),
+``OUT/runs.jsonl.gz`` (every run) and ``OUT/policy.npz`` (the base with the picked gains).
 """
 
 import argparse
+import gzip
 import itertools
 import json
 import os
@@ -81,6 +83,32 @@ def _job(args):
                 accepted=acceptance(r))
 
 
+def summarize(runs: list[dict], knots: list[int], weights: dict, duration: float):
+    """Per knot x combination: score, nominal runs accepted, varied runs accepted and standing,
+    mean torque chatter of the nominal runs; and the pick of every knot."""
+    table, picks = [], []
+    for i in knots:
+        rows = []
+        for c in range(len(COMBOS)):
+            rs = [r for r in runs if (r["i"], r["combo"]) == (i, c)]
+            nom = [r for r in rs if not r["varied"]]
+            var = [r for r in rs if r["varied"]]
+            rows.append({"speed": P.SPEED_KNOTS[i], "combo_index": c,
+                         "score": F.of_runs(rs, duration, weights),
+                         "accepted_nominal": sum(r["accepted"] for r in nom),
+                         "accepted_varied": sum(r["accepted"] for r in var),
+                         "standing_varied": sum(not r["fell"] for r in var), "of": len(nom),
+                         "chatter_nominal": float(np.mean([r["torque_chatter"] for r in nom]))})
+        table += rows
+        # Never trade nominal walking for robustness: only candidates that accept at least as
+        # many nominal runs as the base compete (the base always qualifies).
+        ok = [r for r in rows if r["accepted_nominal"] >= rows[0]["accepted_nominal"]]
+        pick = max(ok, key=lambda r: r["score"])
+        combo = [[n_, col, f] for (n_, col), f in COMBOS[pick["combo_index"]]]
+        picks.append(dict(pick, combo=combo, base=rows[0]))
+    return table, picks
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--base", required=True)
@@ -108,41 +136,28 @@ def main() -> None:
     with get_context("spawn").Pool(a.workers, initializer=_init) as pool:
         runs = pool.map(_job, jobs, chunksize=4)
     wall = time.perf_counter() - t0
+    table, picks = summarize(runs, knots, weights, a.duration)
     chosen = {k: v.copy() for k, v in base.items()}
-    picks = []
-    for i in knots:
-        scored = []
-        for c in range(len(COMBOS)):
-            rs = [r for r in runs if (r["i"], r["combo"]) == (i, c)]
-            scored.append((F.of_runs(rs, a.duration, weights), c,
-                           sum(r["accepted"] for r in rs if not r["varied"]),
-                           sum(r["accepted"] for r in rs if r["varied"]), len(rs) // 2))
-        base_sc = scored[0]
-        # Never trade nominal walking for robustness: only candidates that accept at least as
-        # many nominal runs as the base compete (the base always qualifies).
-        sc, c, ok_nom, ok_var, n = max(x for x in scored if x[2] >= base_sc[2])
-        chosen = apply(chosen, i, COMBOS[c])
-        picks.append({"speed": P.SPEED_KNOTS[i], "combo": [[n_, col, f] for (n_, col), f
-                                                            in COMBOS[c]],
-                      "score": sc, "accepted_nominal": ok_nom, "accepted_varied": ok_var,
-                      "of": n, "base_score": base_sc[0], "base_accepted_nominal": base_sc[2],
-                      "base_accepted_varied": base_sc[3]})
-        print(picks[-1], flush=True)
+    for pk in picks:
+        chosen = apply(chosen, P.SPEED_KNOTS.index(pk["speed"]), COMBOS[pk["combo_index"]])
+        print(pk, flush=True)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     policy_io.atomic_write_text(out / "sweep.json", json.dumps(
         {"base": a.base, "duration_s": a.duration, "delay_ms": [lo, hi], "runs": len(runs),
          "wall_s": round(wall, 1), "combos": [[[n_, col, f] for (n_, col), f in c]
                                               for c in COMBOS],
-         "picks": picks, "all": runs}, indent=1))
+         "picks": picks, "table": table}, indent=1))
+    with gzip.open(out / "runs.jsonl.gz", "wt") as f:
+        f.writelines(json.dumps(r) + "\n" for r in runs)
     policy_io.save_policy(out / "policy.npz", chosen, dict(
         {k: meta[k] for k in meta if k in ("optimiser", "seed", "fitness", "grid")},
         note=f"gain sweep (delay {lo}-{hi} ms) on {a.base}"))
     print(f"{len(runs)} runs, {wall:.0f} s; nominal accepted "
           f"{sum(pk['accepted_nominal'] for pk in picks)}/{sum(pk['of'] for pk in picks)} "
-          f"(base {sum(pk['base_accepted_nominal'] for pk in picks)}), varied "
+          f"(base {sum(pk['base']['accepted_nominal'] for pk in picks)}), varied "
           f"{sum(pk['accepted_varied'] for pk in picks)} (base "
-          f"{sum(pk['base_accepted_varied'] for pk in picks)})")
+          f"{sum(pk['base']['accepted_varied'] for pk in picks)})")
 
 
 if __name__ == "__main__":
