@@ -49,6 +49,20 @@ class ActionBounds(NamedTuple):
     push_max: float = 70.0
 
 
+class TargetBox(NamedTuple):
+    """The actions of a gait-tracking policy: a box around its target gait (theta*, p*).
+
+    theta_sw in theta* +- theta_half_width (rad), push in p* +- push_half_width (N s), both also
+    within ``ActionBounds``. On the robot the IP's push-off is an ankle torque late in stance
+    (``po_gain`` x p, zero at some speeds), not the impulse of the model, so a policy that
+    corrects by push-off does not carry over; ``push_half_width`` 0 keeps p* (as the controller's
+    analytic search does) and the policy corrects by the step angle alone.
+    """
+
+    theta_half_width: float
+    push_half_width: float
+
+
 class RewardParams(NamedTuple):
     """Constants of the paper's reward r = c1 e_v + c2 e_sw + c3 e_p (dimensionless, max c1+c2+c3).
 
@@ -83,7 +97,38 @@ class RewardParams(NamedTuple):
     e_scale: float = 0.4
 
 
+class TrackingReward(NamedTuple):
+    """Constants of the gait-tracking reward r = c1 e_v + c2 e_th + c3 e_p around a TARGET gait.
+
+    The target (theta*, omega*, p*, v*) is a steady gait given from outside the IP model: the
+    robot policy's own nominal step (``mjx_walk.optim.ip_dp.robot_target``), which its ES tuned
+    per speed and slope on the full body. A table learned on the paper's reward targets the IP's
+    own reward-optimal gait instead (``nominal_gait``: longer steps than the robot's at the same
+    speed), and walks too slowly on the robot, whose ankle velocity control keeps steering to
+    the orbit of its own theta*.
+      e_v  = exp(-|v - v*| / v_scale)              the step's average speed vs the target's
+      e_th = exp(-|theta - theta*| / theta_scale)  the step angle vs the target's
+      e_p  = exp(-|p - p*| / push_scale)           the push-off vs the target's
+    Every term is at its maximum on the target gait, so it is the optimal steady gait whatever
+    the constants: the learned policy agrees with the robot's nominal step and differs only in
+    how it corrects a disturbed omega. Scales: near the robot's gait (30 kg, l = 0.88 m) 0.1 rad
+    of step angle moves omega_next as much as 2-8 N s of push-off (more at speed), so with
+    theta_scale 0.1 rad and push_scale 10 N s a correction by push-off, where ``TargetBox``
+    lets the push vary, costs 0.2-0.8 of the same correction by step angle. With the push kept
+    at p* only theta_scale matters; the robot replays came out the same within 0.01 m/s for
+    0.05, 0.1 and 0.2 rad (0.65-1.8 m/s, flat and +-10 deg, DP tables).
+    """
+
+    c1: float = 0.5
+    c2: float = 0.25
+    c3: float = 0.25
+    v_scale: float = 0.1
+    theta_scale: float = 0.1
+    push_scale: float = 10.0
+
+
 DEFAULT_REWARD = RewardParams()
+DEFAULT_TRACKING = TrackingReward()
 DEFAULT_BOUNDS = ActionBounds()
 
 
@@ -251,13 +296,39 @@ def reward(
     return params.c1 * e_v + params.c2 * e_sw + params.c3 * e_p
 
 
+def tracking_reward(
+    speed: Any,
+    theta_sw: Any,
+    push: Any,
+    target: Gait,
+    *,
+    params: TrackingReward = DEFAULT_TRACKING,
+) -> Any:
+    """The gait-tracking step reward r = c1 e_v + c2 e_th + c3 e_p (see ``TrackingReward``).
+
+    Args:
+      speed: the step's average speed v (m/s); theta_sw (rad), push (N s): the step's actions.
+      target: the target gait (``steady_gait``); its fields broadcast with the inputs.
+      params: reward constants.
+    Returns:
+      r, dimensionless in [0, c1 + c2 + c3], broadcast shape of the inputs (viability is not
+      checked here, as in ``reward``).
+    """
+    xp = namespace(speed, theta_sw, push, target.speed)
+    e_v = xp.exp(-xp.abs(speed - target.speed) / params.v_scale)
+    e_th = xp.exp(-xp.abs(theta_sw - target.theta_sw) / params.theta_scale)
+    e_p = xp.exp(-xp.abs(push - target.push) / params.push_scale)
+    return params.c1 * e_v + params.c2 * e_th + params.c3 * e_p
+
+
 def step(
     omega: Any,
     theta_sw: Any,
     push: Any,
     v_des: Any,
     *,
-    params: RewardParams = DEFAULT_REWARD,
+    params: RewardParams | TrackingReward = DEFAULT_REWARD,
+    target: Gait | None = None,
     g: float = G,
     leg: float = 1.0,
     mass: float = 1.0,
@@ -266,7 +337,10 @@ def step(
 
     Args:
       omega (rad/s), theta_sw (rad), push (N s), v_des (m/s): broadcastable arrays or scalars.
-      params, g, leg, mass: as ``reward`` and ``step_map``.
+      params: the paper's ``RewardParams`` (``reward`` against v_des) or, with ``target``, the
+        ``TrackingReward`` constants (``tracking_reward`` against the target gait).
+      target: None, or the target gait (fields broadcastable with the inputs).
+      g, leg, mass: as ``reward`` and ``step_map``.
     Returns:
       a ``StepOutcome``. A non-viable step (``viable`` false, the walker falls or flies) has
       reward 0 and ends the episode; all rewards are positive, so falling forfeits the future.
@@ -276,8 +350,36 @@ def step(
     t = step_time(omega, theta_sw, omega_next, g=g, leg=leg)
     d = 2.0 * leg * xp.sin(theta_sw)
     v = d / t
-    r = reward(v, v_des, d, t, push, params=params, g=g, leg=leg, mass=mass)
+    if target is None:
+        if not isinstance(params, RewardParams):
+            raise TypeError("ip.step: TrackingReward constants need a target gait")
+        r = reward(v, v_des, d, t, push, params=params, g=g, leg=leg, mass=mass)
+    else:
+        if not isinstance(params, TrackingReward):
+            raise TypeError("ip.step: a target gait needs TrackingReward constants")
+        r = tracking_reward(v, theta_sw, push, target, params=params)
     return StepOutcome(omega_next, viable, t, v, d, xp.where(viable, r, 0.0))
+
+
+def steady_gait(
+    omega: Any, theta_sw: Any, *, g: float = G, leg: float = 1.0, mass: float = 1.0
+) -> Gait:
+    """The steady (period-one) gait through mid-stance speed ``omega`` with step angle
+    ``theta_sw``, both given (e.g. the robot policy's nominal): p = ``steady_push``, T, speed.
+
+    Args:
+      omega: mid-stance angular speed (rad/s); theta_sw: step half-angle (rad); broadcastable.
+      g, leg, mass: the IP (m/s^2, m, kg).
+    Returns:
+      a ``Gait`` (broadcast shape); ``viable`` false where the step leaves the ground.
+    """
+    xp = namespace(omega, theta_sw)
+    w = _asfloat(xp, omega)
+    th = _asfloat(xp, theta_sw) + 0.0 * w
+    p = steady_push(w, th, g=g, leg=leg, mass=mass)
+    t = step_time(w, th, g=g, leg=leg)
+    _, ok = step_map(w, th, p, g=g, leg=leg, mass=mass)
+    return Gait(w + 0.0 * th, th, p, t, 2.0 * leg * xp.sin(th) / t, ok)
 
 
 def steady_omega(

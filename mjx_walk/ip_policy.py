@@ -108,10 +108,12 @@ def analytic_tables(
     n_push: int = 141,
     vdes_grid: np.ndarray = IP_TABLE_VDES,
     omega_grid: np.ndarray = IP_TABLE_OMEGA,
+    gait: ip.Gait | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The analytic one-step IP policy as tables (numpy).
 
-    For each (v_des, omega): the target is the nominal omega* of v_des (``ip.nominal_gait``). For
+    For each (v_des, omega): the target is the nominal omega* of v_des (``ip.nominal_gait``, or
+    ``gait``, a target gait with fields of shape (len(vdes_grid),)). For
     every step angle on a grid of ``n_theta`` the push that lands exactly on omega* follows in
     closed form from the collision law, p = m l (omega^+ - omega^- cos 2theta) / sin 2theta with
     omega^+ = sqrt(omega*^2 + (2g/l)(1 - cos theta)); among the angles whose push lies in bounds and
@@ -123,8 +125,9 @@ def analytic_tables(
     Returns:
       ``(theta_table, push_table)`` of shape (len(vdes_grid), len(omega_grid)), rad and N s.
     """
-    gait = ip.nominal_gait(np.asarray(vdes_grid, float), g=g, leg=leg, mass=mass, params=params,
-                           bounds=bounds)
+    if gait is None:
+        gait = ip.nominal_gait(np.asarray(vdes_grid, float), g=g, leg=leg, mass=mass,
+                               params=params, bounds=bounds)
     v_star = gait.omega[:, None, None]  # (n_v, 1, 1)
     th_star = gait.theta_sw[:, None, None]
     w = np.asarray(omega_grid, float)[None, :, None]  # (1, n_w, 1)
@@ -153,3 +156,21 @@ def analytic_tables(
     theta_fb = np.where(any_ok, tg[0, 0][kk], gait.theta_sw[:, None])
     push_fb = np.where(any_ok, pg[0, 0][kk], gait.push[:, None])
     return np.where(reach, theta_reach, theta_fb), np.where(reach, push_reach, push_fb)
+
+
+def blend(theta_table: np.ndarray, push_table: np.ndarray, target: ip.Gait,
+          gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tables that apply a fraction ``gain`` of a policy's correction to a target gait, per row:
+    theta* + gain (theta - theta*), p* + gain (p - p*). Gain 1 is the policy itself, 0 the target
+    gait whatever omega; the controller's analytic search is applied the same way (``fp_gain``).
+
+    Args:
+      theta_table, push_table: (n_v, n_omega) over ``IP_TABLE_VDES`` x ``IP_TABLE_OMEGA``.
+      target: the target gait at the table's speeds (fields (n_v,)); gain: (n_v,).
+    Returns:
+      ``(theta_table, push_table)``, same shapes (rad, N s).
+    """
+    k = np.asarray(gain, float)[:, None]
+    th_s = np.asarray(target.theta_sw, float)[:, None]
+    p_s = np.asarray(target.push, float)[:, None]
+    return th_s + k * (np.asarray(theta_table) - th_s), p_s + k * (np.asarray(push_table) - p_s)

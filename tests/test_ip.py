@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mjx_walk import ip, ip_policy
+from mjx_walk import ip, ip_policy, policy_io
 from mjx_walk.optim import ip_dp
 
 KW = {"leg": 0.95, "mass": 30.0}
@@ -145,3 +145,35 @@ def test_dp_recovers_target_speed_within_three_steps(dp_solution):
     o = ip.step(g.omega, g.theta_sw, g.push, sol.vdes, **KW)
     v_star = [np.interp(g.omega[i], sol.omega, sol.value[i]) for i in range(3)]
     np.testing.assert_allclose(v_star, o.reward / (1 - sol.gamma), rtol=0.02)
+
+
+def test_dp_around_the_robots_nominal_keeps_it_and_corrects():
+    """Around the shipped policy's own nominal (its step_angle on flat ground, omega* and p* of
+    controller.nominal) the target is a steady IP gait at the commanded speed, and the DP table
+    returns (theta*, p*) at omega* (as the analytic search does), a shorter step when slower and
+    a longer one when faster, the push-off kept at p*; tables blended by fp_gain 0 are the
+    nominal whatever omega."""
+    base, _, _ = policy_io.load_policy(policy_io.SHIPPED)
+    v = ip_policy.IP_TABLE_VDES
+    tg = ip_dp.robot_target(base, v)
+    kw = {"leg": ip_dp.IP_LEG, "mass": ip_dp.MASS}
+    w_next, ok = ip.step_map(tg.omega, tg.theta_sw, tg.push, **kw)
+    assert ok.all()
+    np.testing.assert_allclose(w_next, tg.omega, rtol=1e-9)
+    np.testing.assert_allclose(tg.speed, v, rtol=0.01)
+    np.testing.assert_allclose(tg.theta_sw, base["step_angle"][:, 1])  # flat-ground knots
+    sol = ip_dp.solve_dp(v, grid=ip_dp.DPGrid(3.3, 201, 41, 1), params=ip.DEFAULT_TRACKING,
+                         target=tg)
+    th, pu = ip_policy.tabulate(ip_dp.table_policy(sol))
+    th0, pu0 = ip_policy.evaluate(th, pu, tg.omega, v)
+    np.testing.assert_allclose(th0, tg.theta_sw, atol=0.015)
+    np.testing.assert_allclose(pu, np.broadcast_to(tg.push[:, None], pu.shape))
+    slow = ip_policy.evaluate(th, pu, 0.8 * tg.omega, v)[0]
+    fast = ip_policy.evaluate(th, pu, 1.2 * tg.omega, v)[0]
+    assert np.all(slow < th0 - 0.01) and np.all(fast > th0 + 0.01)
+    assert np.all(np.abs(th - tg.theta_sw[:, None]) <= ip_dp.DEFAULT_BOX.theta_half_width + 1e-9)
+    th_b, pu_b = ip_policy.blend(th, pu, tg, np.zeros(v.size))
+    np.testing.assert_allclose(th_b, np.broadcast_to(tg.theta_sw[:, None], th.shape))
+    # the reward and its constants go together
+    with pytest.raises(TypeError):
+        ip.step(1.0, 0.2, 5.0, 0.6, params=ip.DEFAULT_TRACKING, **kw)

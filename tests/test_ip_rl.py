@@ -1,4 +1,5 @@
-"""PPO on the IP MDP end to end (tiny): files, learning beyond random, deterministic resume."""
+"""PPO on the IP MDP end to end (tiny): files, learning beyond random, deterministic resume, and
+the learned table on the robot (plain MuJoCo)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
+from mjx_walk import cpu, policy_io, scenario
 from mjx_walk.optim import ip_rl
 
 TINY = {
@@ -73,3 +75,43 @@ def test_resume_matches_uninterrupted(tiny_run, tmp_path):
     (cut / "report.json").unlink()
     resumed = ip_rl.train_ip(cut, config=TINY, seed=0, quick=True, resume=True, progress=False)
     np.testing.assert_allclose(resumed["rl_return"], report["rl_return"], rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def robot_run(tmp_path_factory):
+    """The same tiny PPO run on the MDP around the shipped policy's own nominal gait."""
+    out = tmp_path_factory.mktemp("ip_robot") / "run"
+    cfg = dict(TINY, target_gait={"policy": str(policy_io.SHIPPED)})
+    report = ip_rl.train_ip(out, config=cfg, seed=0, quick=True, progress=False)
+    return out, report
+
+
+def _walk_table(tables, speed: float, prefix: str = "") -> dict:
+    """``speed`` (m/s) from rest, 10 s on the CPU runner: the shipped policy with ip_mode 1 and
+    the controller's tables (``prefix`` "" the RL policy's, "dp_" the DP's) of an
+    ip_tables.npz."""
+    base, _, _ = policy_io.load_policy(policy_io.SHIPPED)
+    with np.load(tables, allow_pickle=False) as z:
+        pol = dict(base, ip_mode=np.array(1.0), ip_theta_table=z[prefix + "theta_table"],
+                   ip_push_table=z[prefix + "push_table"])
+    out, _ = cpu.replay_json(cpu.Runner(), pol, scenario.make(speed, 0.0, None, "rest"), 10.0,
+                             policy="test")
+    return out
+
+
+def test_learned_table_walks_on_the_robot(robot_run, tiny_run):
+    """The table learned around the robot's nominal walks 0.65 and 1.0 m/s from rest within
+    10 %; the optimum of the paper's MDP (its DP table, which PPO approaches: 0.96 of its
+    return), around the IP's own longer-stepping gait, does not: it falls at 1.0 m/s (and walks
+    0.51-0.61 m/s at 0.65, depending on the DP grid)."""
+    out, report = robot_run
+    assert report["target"] == str(policy_io.SHIPPED)
+    cfg = json.loads((out / "config.json").read_text())
+    assert len(cfg["target_gait"]["step_angle"]) == 10  # resolved: the run rebuilds from config
+    old_ok = []
+    for v in (0.65, 1.0):
+        r = _walk_table(out / "ip_tables.npz", v)
+        assert not r["fell"] and r["speed_error"] < 0.10, (v, r["mean_speed"])
+        old = _walk_table(tiny_run[0] / "ip_tables.npz", v, "dp_")
+        old_ok.append(not old["fell"] and old["speed_error"] < 0.10)
+    assert not all(old_ok)

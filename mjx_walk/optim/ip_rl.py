@@ -9,6 +9,15 @@ walking step). The policy's action box [-1, 1]^2 maps onto the whole bounds box;
 The observation adds the relative deviation of omega from omega*(v_des) to the scaled state.
 Training start states mix uniform omega_0 with omega_0 near the gait (incl. near-stall states).
 
+Target gait (``target_gait``): None is the paper's MDP (reward ``ip.reward``, the IP's own
+reward-optimal gait ``ip.nominal_gait`` as the nominal). A robot policy's own nominal step instead
+(``ip_dp.robot_target``: its ``step_angle`` table on flat ground, omega* and p* of
+``controller.nominal``) makes the learned table a feedback around the gait the robot was tuned
+for: reward ``ip.tracking_reward``, actions in ``target_box`` around (theta*, p*) (action 0 is the
+target; [-1, 1] spans the box), and the tables written for the controller apply the robot
+policy's ``fp_gain`` of the correction (``ip_dp.robot_tables``). Give ``{"policy": PATH}``: the
+run resolves it into the policy's tables (``resolve_target``) before writing ``config.json``.
+
 ``train_ip`` trains in *segments*: each segment is one ``brax.training.agents.ppo.train`` call that
 starts from the previous segment's parameters (restore_params) with its own seed, ends in an orbax
 checkpoint under ``out_dir/checkpoints/`` and one row of ``metrics.csv``. Because a segment is a
@@ -61,7 +70,9 @@ def default_config(quick: bool = False) -> dict:
       quick: the preset that finishes in a few minutes on a 2-core CPU.
     Returns:
       a fresh dict; keys: ip (g, leg, mass), reward (``ip.RewardParams``), bounds
-      (``ip.ActionBounds``), vdes_range, omega0_range (training start states, rad/s), gamma,
+      (``ip.ActionBounds``), target_gait (None or a robot policy's nominal, see the module
+      docstring), tracking (``ip.TrackingReward``), target_box (``ip.TargetBox``), vdes_range,
+      omega0_range (training start states, rad/s), gamma,
       episode_length, segments, timesteps_per_segment, ppo (``ppo.train`` kwargs and network
       sizes), dp (``ip_dp.DPGrid``), eval (omega0_factors, horizon).
     """
@@ -69,6 +80,11 @@ def default_config(quick: bool = False) -> dict:
         "ip": {"g": ip.G, "leg": IP_LEG, "mass": ROBOT.total_mass},
         "reward": ip.RewardParams()._asdict(),
         "bounds": ip.ActionBounds()._asdict(),
+        # None: the paper's MDP around the IP's own gait; {"policy": PATH} (resolved by
+        # resolve_target into step_angle, fp_gain, slope_deg, source, blend): a robot policy's
+        "target_gait": None,
+        "tracking": ip.TrackingReward()._asdict(),
+        "target_box": ip_dp.DEFAULT_BOX._asdict(),
         "vdes_range": [0.2, 2.0],
         "omega0_range": [0.0, 2.8],
         # training start states: this fraction of the env slots starts at omega_0 = f omega*(v_des),
@@ -143,8 +159,51 @@ def action_to_ip(action: Any, bounds: ip.ActionBounds, center: Any = None) -> tu
     return theta, push
 
 
+def resolve_target(cfg: dict) -> dict:
+    """``cfg`` with a ``target_gait`` of ``{"policy": PATH}`` replaced by that policy's data:
+    ``step_angle`` (its (NV, NS) table), ``fp_gain`` ((NV,)), ``slope_deg`` (default 0), ``blend``
+    (default True) and ``source`` (PATH), so that config.json alone rebuilds the MDP."""
+    tg = cfg.get("target_gait")
+    if not tg or "policy" not in tg:
+        return cfg
+    p, _, _ = policy_io.load_policy(tg["policy"])
+    resolved = {"source": str(tg["policy"]), "step_angle": p["step_angle"].tolist(),
+                "fp_gain": p["fp_gain"].tolist(), "slope_deg": float(tg.get("slope_deg", 0.0)),
+                "blend": bool(tg.get("blend", True))}
+    return {**cfg, "target_gait": resolved}
+
+
+def robot_params(cfg: dict) -> dict | None:
+    """The robot-policy entries of a resolved ``target_gait`` (``step_angle``, ``fp_gain`` as
+    arrays), or None for the paper's MDP."""
+    tg = cfg.get("target_gait")
+    if not tg:
+        return None
+    return {"step_angle": np.asarray(tg["step_angle"], float),
+            "fp_gain": np.asarray(tg["fp_gain"], float)}
+
+
+def target_gait(cfg: dict, v_des: np.ndarray) -> ip.Gait:
+    """The MDP's nominal gait at the speeds ``v_des`` (m/s, numpy, (n,)): the robot policy's
+    (``ip_dp.robot_target``) with a ``target_gait``, else the IP's own (``ip.nominal_gait``)."""
+    v = np.atleast_1d(np.asarray(v_des, float))
+    robot = robot_params(cfg)
+    if robot is None:
+        return ip.nominal_gait(v, params=ip.RewardParams(**cfg["reward"]),
+                               bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
+    return ip_dp.robot_target(robot, v, np.deg2rad(cfg["target_gait"]["slope_deg"]),
+                              **cfg["ip"])
+
+
+def reward_params(cfg: dict) -> ip.RewardParams | ip.TrackingReward:
+    """The reward constants of the MDP: ``tracking`` with a target gait, else ``reward``."""
+    if robot_params(cfg) is None:
+        return ip.RewardParams(**cfg["reward"])
+    return ip.TrackingReward(**cfg["tracking"])
+
+
 class NominalGait:
-    """omega*, theta*, p* of ``ip.nominal_gait`` tabulated on a fine v_des grid (numpy or jax).
+    """The MDP's nominal gait (``target_gait``) tabulated on a fine v_des grid (numpy or jax).
 
     ``ip.nominal_gait`` is a bisection over a grid of angles: too heavy inside the env step, so it
     is solved once here and interpolated linearly in v_des.
@@ -152,15 +211,34 @@ class NominalGait:
 
     def __init__(self, cfg: dict, n: int = 181):
         self.v = np.linspace(min(cfg["vdes_range"][0], 0.2), max(cfg["vdes_range"][1], 2.0), n)
-        gait = ip.nominal_gait(self.v, params=ip.RewardParams(**cfg["reward"]),
-                               bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
+        gait = target_gait(cfg, self.v)
         self.omega, self.theta, self.push = gait.omega, gait.theta_sw, gait.push
+        self.speed, self.step_time = gait.speed, gait.step_time
 
     def __call__(self, v_des: Any) -> tuple[Any, Any, Any]:
         """(omega*, theta*, p*) at v_des (rad/s, rad, N s), shape of v_des."""
         xp = jnp if isinstance(v_des, jax.Array) else np
         return tuple(xp.interp(v_des, xp.asarray(self.v), xp.asarray(t))
                      for t in (self.omega, self.theta, self.push))
+
+    def gait(self, v_des: Any) -> ip.Gait:
+        """The whole gait at v_des (``ip.Gait``; ``viable`` true), shape of v_des."""
+        xp = jnp if isinstance(v_des, jax.Array) else np
+        f = [xp.interp(v_des, xp.asarray(self.v), xp.asarray(t))
+             for t in (self.omega, self.theta, self.push, self.step_time, self.speed)]
+        return ip.Gait(*f, xp.ones_like(f[0], dtype=bool))
+
+
+def box_to_ip(action: Any, center: Any, box: ip.TargetBox,
+              bounds: ip.ActionBounds) -> tuple[Any, Any]:
+    """Map an action in [-1, 1]^2 (clipped) onto the box around ``center`` = (theta*, p*):
+    theta* + a_0 theta_half_width, p* + a_1 push_half_width, clipped to ``bounds``."""
+    xp = jnp if isinstance(action, jax.Array) else np
+    a = xp.clip(action, -1.0, 1.0)
+    theta = xp.clip(center[0] + a[..., 0] * box.theta_half_width, bounds.theta_min,
+                    bounds.theta_max)
+    push = xp.clip(center[1] + a[..., 1] * box.push_half_width, 0.0, bounds.push_max)
+    return theta, push
 
 
 def ip_to_action(theta: Any, push: Any, bounds: ip.ActionBounds) -> np.ndarray:
@@ -194,7 +272,6 @@ class IPStepEnv(Env):
 
     def __init__(self, cfg: dict):
         self._ip = dict(cfg["ip"])
-        self._reward = ip.RewardParams(**cfg["reward"])
         self._bounds = ip.ActionBounds(**cfg["bounds"])
         self._vdes_range = tuple(cfg["vdes_range"])
         self._omega0_range = tuple(cfg["omega0_range"])
@@ -202,6 +279,9 @@ class IPStepEnv(Env):
         self._gait_factors = tuple(cfg.get("gait_factor_range", (1.0, 1.0)))
         self._nominal_center = cfg.get("action_center", "box") == "nominal"
         self._gait = NominalGait(cfg)
+        self._tracking = robot_params(cfg) is not None
+        self._reward = reward_params(cfg)
+        self._box = ip.TargetBox(**cfg["target_box"])
 
     def reset(self, rng: jax.Array) -> State:
         """Start state: v_des ~ U(vdes_range); omega_0 = f omega*(v_des), f ~ U(gait_factor_range)
@@ -221,7 +301,11 @@ class IPStepEnv(Env):
         return observe(w, v, self._gait(v)[0])
 
     def to_ip(self, action: Any, v: Any) -> tuple[Any, Any]:
-        """(theta_sw, push) of an action at commanded speed v (per ``action_center``)."""
+        """(theta_sw, push) of an action at commanded speed v (per ``action_center``; with a
+        target gait, the ``target_box`` around it)."""
+        if self._tracking:
+            _, th_c, p_c = self._gait(v)
+            return box_to_ip(action, (th_c, p_c), self._box, self._bounds)
         if not self._nominal_center:
             return action_to_ip(action, self._bounds)
         _, th_c, p_c = self._gait(v)
@@ -231,7 +315,8 @@ class IPStepEnv(Env):
         """Apply one step; reward per ``ip.step``; done when not viable."""
         w, v = state.pipeline_state[0], state.pipeline_state[1]
         theta, push = self.to_ip(action, v)
-        out = ip.step(w, theta, push, v, params=self._reward, **self._ip)
+        target = self._gait.gait(v) if self._tracking else None
+        out = ip.step(w, theta, push, v, params=self._reward, target=target, **self._ip)
         w_next = out.omega_next
         done = 1.0 - out.viable.astype(jnp.float32)
         return state.replace(
@@ -265,8 +350,7 @@ def eval_start_states(cfg: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     omega*(v_des) for each factor of ``cfg['eval']['omega0_factors']``; shapes (n,).
     """
     vgrid = ip_policy.IP_TABLE_VDES
-    gait = ip.nominal_gait(vgrid, params=ip.RewardParams(**cfg["reward"]),
-                           bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
+    gait = target_gait(cfg, vgrid)
     f = np.asarray(cfg["eval"]["omega0_factors"], float)
     vi = np.repeat(np.arange(vgrid.size), f.size)
     w0 = (gait.omega[:, None] * f[None, :]).ravel()
@@ -284,18 +368,22 @@ def validation_start_states(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(int(val["seed"]))
     v = rng.uniform(*cfg["vdes_range"], size=int(val["n"]))
     f = rng.uniform(*val["factor_range"], size=int(val["n"]))
-    gait = ip.nominal_gait(v, params=ip.RewardParams(**cfg["reward"]),
-                           bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"])
-    return f * gait.omega, v
+    return f * target_gait(cfg, v).omega, v
+
+
+def _rollout(cfg: dict, policy_fn, w0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+    """Discounted returns from (w0, v0) under the MDP of ``cfg`` (reward and target gait)."""
+    target = target_gait(cfg, v0) if robot_params(cfg) is not None else None
+    ret, _ = ip_dp.rollout_return(
+        policy_fn, w0, v0, horizon=int(cfg["eval"]["horizon"]), gamma=float(cfg["gamma"]),
+        params=reward_params(cfg), target=target, **cfg["ip"],
+    )
+    return ret
 
 
 def _val_returns(cfg: dict, policy) -> np.ndarray:
     w0, v0 = validation_start_states(cfg)
-    ret, _ = ip_dp.rollout_return(
-        lambda w, k: policy(w, v0), w0, v0, horizon=int(cfg["eval"]["horizon"]),
-        gamma=float(cfg["gamma"]), params=ip.RewardParams(**cfg["reward"]), **cfg["ip"],
-    )
-    return ret
+    return _rollout(cfg, lambda w, k: policy(w, v0), w0, v0)
 
 
 def _segment_lr(cfg: dict, k: int) -> float:
@@ -346,11 +434,7 @@ def make_rl_policy(cfg: dict):
 
 def _returns(cfg: dict, policy_vi) -> np.ndarray:
     w0, v0, vi = eval_start_states(cfg)
-    ret, _ = ip_dp.rollout_return(
-        lambda w, k: policy_vi(w, v0, vi), w0, v0, horizon=int(cfg["eval"]["horizon"]),
-        gamma=float(cfg["gamma"]), params=ip.RewardParams(**cfg["reward"]), **cfg["ip"],
-    )
-    return ret
+    return _rollout(cfg, lambda w, k: policy_vi(w, v0, vi), w0, v0)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -392,10 +476,12 @@ def _dp_solution(cfg: dict, out_dir: Path) -> ip_dp.DPSolution:
         return ip_dp.DPSolution(z["vdes"], z["omega"], z["value"], z["theta"], z["push"],
                                 float(z["gamma"]), int(z["iterations"]), float(z["residual"]),
                                 z["theta_grid"], z["push_grid"])
+    vgrid = ip_policy.IP_TABLE_VDES
+    target = target_gait(cfg, vgrid) if robot_params(cfg) is not None else None
     sol = ip_dp.solve_dp(
-        ip_policy.IP_TABLE_VDES, gamma=float(cfg["gamma"]), grid=ip_dp.DPGrid(**cfg["dp"]),
-        params=ip.RewardParams(**cfg["reward"]), bounds=ip.ActionBounds(**cfg["bounds"]),
-        **cfg["ip"],
+        vgrid, gamma=float(cfg["gamma"]), grid=ip_dp.DPGrid(**cfg["dp"]),
+        params=reward_params(cfg), target=target, box=ip.TargetBox(**cfg["target_box"]),
+        bounds=ip.ActionBounds(**cfg["bounds"]), **cfg["ip"],
     )
     _atomic_npz(path, **sol._asdict())
     return sol
@@ -422,8 +508,12 @@ def train_ip(
     fitness_best, fitness_min, ratio_to_dp, val_mean, learning_rate; fitness = mean discounted
     return from the evaluation start states, higher is better; fitness_best = fitness of the
     segment with the best validation return val_mean so far), ``ip_tables.npz`` (theta_table,
-    push_table from the RL policy, dp_theta_table, dp_push_table, vdes_grid, omega_grid; shape
-    (10, 32)), ``report.json`` and the PNGs of ``mjx_walk.plots_ip``; all written atomically.
+    push_table: the RL policy as the controller reads it, i.e. with a robot target gait applying
+    its ``fp_gain`` of the correction, ``ip_dp.robot_tables``; dp_theta_table, dp_push_table:
+    the same for the DP policy; raw_theta_table, raw_push_table, raw_dp_theta_table,
+    raw_dp_push_table: the policies themselves (equal to the above without a target);
+    vdes_grid, omega_grid; shape (10, 32)), ``report.json`` and the PNGs of
+    ``mjx_walk.plots_ip``; all written atomically.
 
     Args:
       out_dir: output folder (created).
@@ -436,14 +526,16 @@ def train_ip(
       the report dict (also ``report.json``): rl_return (of the policy of the segment with the
       best validation return, rl_val_return; its tables are saved), rl_return_final (last
       segment), dp_return, ratio (rl / dp), dp_value (mean DP V at the start states),
-      random_return, analytic_return, env_steps, wall_s, ...
+      random_return, analytic_return, env_steps, wall_s, target (``ip`` or the robot policy's
+      source), ...
     """
     brax_compat.install()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = run_folder.merge(default_config(quick), config or {})
+    cfg = resolve_target(run_folder.merge(default_config(quick), config or {}))
     if resume and (out / "config.json").exists():
-        cfg = json.loads((out / "config.json").read_text())
+        # keys newer than the run take their defaults (a run without target_gait: the paper's)
+        cfg = run_folder.merge(default_config(quick), json.loads((out / "config.json").read_text()))
     else:
         resume = False
     policy_io.atomic_write_text(out / "config.json", json.dumps({**cfg, "seed": seed}, indent=2))
@@ -520,17 +612,26 @@ def train_ip(
     bounds = ip.ActionBounds(**cfg["bounds"])
     rand_ret = _returns(cfg, lambda w, v, vi: action_to_ip(rng.uniform(-1, 1, w.shape + (2,)),
                                                               bounds))
+    robot = robot_params(cfg)
+    an_gait = None if robot is None else target_gait(cfg, ip_policy.IP_TABLE_VDES)
     an_th, an_pu = ip_policy.analytic_tables(params=ip.RewardParams(**cfg["reward"]),
-                                             bounds=bounds, **cfg["ip"])
+                                             bounds=bounds, gait=an_gait, **cfg["ip"])
     an_ret = _returns(cfg, lambda w, v, vi: ip_policy.evaluate(an_th, an_pu, w, v))
 
-    theta_t, push_t = ip_policy.tabulate(rl)
-    dp_fn = functools.partial(_dp_table_policy, sol)
-    dp_theta_t, dp_push_t = ip_policy.tabulate(dp_fn)
-    tab_ret = _returns(cfg, lambda w, v, vi: ip_policy.evaluate(theta_t, push_t, w, v))
-    _atomic_npz(out / "ip_tables.npz", theta_table=theta_t, push_table=push_t,
-                dp_theta_table=dp_theta_t, dp_push_table=dp_push_t,
-                vdes_grid=ip_policy.IP_TABLE_VDES, omega_grid=ip_policy.IP_TABLE_OMEGA)
+    dp_fn = ip_dp.table_policy(sol)
+    tables = {}
+    blend = robot is not None and cfg["target_gait"].get("blend", True)
+    for name, fn in (("", rl), ("dp_", dp_fn)):
+        th_raw, pu_raw = ip_policy.tabulate(fn)
+        th_c, pu_c = (ip_dp.robot_tables(fn, robot,
+                                         slope=np.deg2rad(cfg["target_gait"]["slope_deg"]))
+                      if blend else (th_raw, pu_raw))
+        tables.update({f"raw_{name}theta_table": th_raw, f"raw_{name}push_table": pu_raw,
+                       f"{name}theta_table": th_c, f"{name}push_table": pu_c})
+    th_r, pu_r = tables["raw_theta_table"], tables["raw_push_table"]
+    tab_ret = _returns(cfg, lambda w, v, vi: ip_policy.evaluate(th_r, pu_r, w, v))
+    _atomic_npz(out / "ip_tables.npz", **tables, vdes_grid=ip_policy.IP_TABLE_VDES,
+                omega_grid=ip_policy.IP_TABLE_OMEGA)
 
     rl_return = float(rl_ret.mean())
     report = {
@@ -553,6 +654,7 @@ def train_ip(
         "wall_s": round(wall0 + time.time() - t_seg0, 2),
         "dp_iterations": int(sol.iterations),
         "dp_residual": float(sol.residual),
+        "target": "ip" if robot is None else cfg["target_gait"]["source"],
     }
     policy_io.atomic_write_text(out / "report.json", json.dumps(report, indent=2))
 
@@ -561,20 +663,6 @@ def train_ip(
     plots_ip.write_all(out, sol_omega=sol.omega, sol_vdes=sol.vdes, sol_value=sol.value,
                        rl_policy=rl, dp_policy=dp_fn, cfg=cfg)
     return report
-
-
-def _dp_table_policy(sol: ip_dp.DPSolution, omega: np.ndarray, v_des: np.ndarray):
-    """DP greedy policy at any (omega, v_des): exact on sol.vdes rows, linear in v_des between."""
-    w = np.asarray(omega, float)
-    v = np.broadcast_to(np.asarray(v_des, float), w.shape)
-    f = np.interp(v, sol.vdes, np.arange(sol.vdes.size))
-    i0 = np.clip(np.floor(f).astype(int), 0, max(sol.vdes.size - 2, 0))
-    i1 = np.minimum(i0 + 1, sol.vdes.size - 1)
-    a = f - i0
-    t0, p0 = ip_dp.policy(sol, w.ravel(), i0.ravel())
-    t1, p1 = ip_dp.policy(sol, w.ravel(), i1.ravel())
-    a = a.ravel()
-    return ((1 - a) * t0 + a * t1).reshape(w.shape), ((1 - a) * p0 + a * p1).reshape(w.shape)
 
 
 def _ppo_env_steps(cfg: dict) -> int:
