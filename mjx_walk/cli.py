@@ -584,12 +584,14 @@ def cmd_train_ip(a) -> int:
             raise UsageError(f"--config: cannot read {a.config!r}: {e}") from None
     rep = ip_rl.train_ip(a.out, config=cfg, seed=a.seed, resume=a.resume, quick=a.quick)
     # The learned tables in the controller's foot-placement slot: a full descriptive policy.
+    from mjx_walk import ip_policy
     from mjx_walk.policy_io import save_policy
 
     base, meta, _ = _load(a.base or str(DEFAULT_POLICY))
-    with np.load(Path(a.out) / "ip_tables.npz", allow_pickle=False) as z:
-        base = dict(base, ip_theta_table=z["theta_table"], ip_push_table=z["push_table"],
-                    ip_mode=np.array(1.0))
+    # one MDP (one target slope): its tables on every slope knot; `export --ip-tables` stacks
+    # the runs of several target slopes into the slope axis
+    th, pu = ip_policy.read_tables([Path(a.out) / "ip_tables.npz"])
+    base = dict(base, ip_theta_table=th, ip_push_table=pu, ip_mode=np.array(1.0))
     save_policy(Path(a.out) / "policy.npz", base,
                 dict(meta, optimiser="brax PPO on the IP MDP (foot-placement tables)",
                      seed=a.seed, fitness=rep.get("rl_return")))
@@ -598,7 +600,7 @@ def cmd_train_ip(a) -> int:
 
 
 def cmd_export(a) -> int:
-    from mjx_walk import params as P
+    from mjx_walk import ip_policy
     from mjx_walk.policy_io import save_policy
 
     if a.run:  # exactly the run's best, on top of the run's own starting policy
@@ -612,14 +614,9 @@ def cmd_export(a) -> int:
         base, meta, _ = _load(a.policy)
     if a.ip_tables:
         try:
-            with np.load(a.ip_tables, allow_pickle=False) as z:
-                th, pu = np.asarray(z["theta_table"]), np.asarray(z["push_table"])
-        except (OSError, KeyError, ValueError) as e:
+            th, pu = ip_policy.read_tables(a.ip_tables.split(","))
+        except ValueError as e:
             raise UsageError(f"--ip-tables: {e}") from None
-        if th.shape != P.IP_TABLE_SHAPE or pu.shape != P.IP_TABLE_SHAPE:
-            raise UsageError(f"--ip-tables: tables must have shape {P.IP_TABLE_SHAPE}")
-        if not (np.isfinite(th).all() and np.isfinite(pu).all()):
-            raise UsageError("--ip-tables: non-finite values")
         base = dict(base, ip_theta_table=th, ip_push_table=pu, ip_mode=np.array(1.0))
         meta = dict(meta, ip_tables=str(a.ip_tables))
     save_policy(a.out, base, meta)
@@ -770,7 +767,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="policy to add --ip-tables to (ignored with --run)")
     p.add_argument("--run", default=None,
                    help="train-es run folder: export exactly its best candidate")
-    p.add_argument("--ip-tables", default=None, help="ip_tables.npz of a train-ip run")
+    p.add_argument("--ip-tables", default=None,
+                   help="ip_tables.npz of a train-ip run (its tables on every slope), or a "
+                        "comma list of 3, one per slope knot -10,0,+10 deg (runs whose "
+                        "target_gait has that slope_deg)")
     p.add_argument("--out", required=True)
     p.set_defaults(fn=cmd_export)
 

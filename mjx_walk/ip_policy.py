@@ -3,18 +3,23 @@
 The full walking controller does not run a neural network for foot placement: it reads two tables
 over a FIXED grid (``IP_TABLE_VDES`` x ``IP_TABLE_OMEGA``) by bilinear interpolation. Any policy
 (dynamic-programming optimum, PPO inference function, the analytic one-step policy below) becomes
-such a pair of tables through ``tabulate``. Namespace-generic (numpy or jax.numpy, jit-safe); no
-JAX import at module import time.
+such a pair of tables through ``tabulate``. A policy file holds one such pair per slope knot
+(``params.IP_TABLE_SHAPE``, v_des x slope knots x omega); ``params.at_command`` blends them to
+the command's slope, so the controller reads one (v_des, omega) pair. ``read_tables`` builds the
+policy's tables from ``ip_tables.npz`` files of ``train-ip`` runs. Namespace-generic (numpy or
+jax.numpy, jit-safe); no JAX import at module import time.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mjx_walk import ip
+from mjx_walk import params as P
 from mjx_walk.arrays import namespace
 from mjx_walk.model import RobotSpec
 
@@ -61,7 +66,7 @@ def evaluate(theta_table: Any, push_table: Any, omega: Any, v_des: Any) -> tuple
 
     Args:
       theta_table, push_table: shape (10, 32) over ``IP_TABLE_VDES`` x ``IP_TABLE_OMEGA``
-        (rad and N s).
+        (rad and N s): a policy's tables at one slope (``params.at_command``).
       omega: mid-stance angular speed (rad/s); v_des: commanded speed (m/s); broadcastable.
     Returns:
       ``(theta_sw, push)`` (rad, N s), broadcast shape of ``omega`` and ``v_des``.
@@ -174,3 +179,45 @@ def blend(theta_table: np.ndarray, push_table: np.ndarray, target: ip.Gait,
     th_s = np.asarray(target.theta_sw, float)[:, None]
     p_s = np.asarray(target.push, float)[:, None]
     return th_s + k * (np.asarray(theta_table) - th_s), p_s + k * (np.asarray(push_table) - p_s)
+
+
+def read_tables(paths: list[str | Path]) -> tuple[np.ndarray, np.ndarray]:
+    """A policy's foot-placement tables (``params.IP_TABLE_SHAPE``, v_des x slope knots x omega;
+    rad, N s) from ``ip_tables.npz`` files (keys ``theta_table``, ``push_table``).
+
+    One file: its tables as they are if they have the slope axis, else its (v_des, omega) pair
+    on every slope knot. ``params.NS`` files: one (v_des, omega) pair per slope knot, in
+    ``params.SLOPE_KNOTS_DEG`` order; a file that records the slope of its target gait
+    (``slope_deg``, written by ``train-ip`` with a ``target_gait``) must sit at that knot.
+
+    Raises:
+      ValueError: unreadable file, missing key, wrong count, shape or slope, non-finite values.
+    """
+    pairs = []
+    for path in paths:
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                th, pu = np.asarray(z["theta_table"], float), np.asarray(z["push_table"], float)
+                slope = float(z["slope_deg"]) if "slope_deg" in z.files else None
+        except (OSError, KeyError, ValueError) as e:
+            raise ValueError(f"{path}: {e}") from None
+        if not (np.isfinite(th).all() and np.isfinite(pu).all()):
+            raise ValueError(f"{path}: non-finite values")
+        pairs.append((path, th, pu, slope))
+    if len(pairs) == 1 and pairs[0][1].shape == pairs[0][2].shape == P.IP_TABLE_SHAPE:
+        return pairs[0][1], pairs[0][2]
+    if len(pairs) == 1:
+        pairs = pairs * P.NS
+    elif len(pairs) != P.NS:
+        raise ValueError(f"give 1 file or {P.NS} (one per slope knot {P.SLOPE_KNOTS_DEG} deg), "
+                         f"got {len(pairs)}")
+    else:
+        for (path, _, _, slope), knot in zip(pairs, P.SLOPE_KNOTS_DEG, strict=True):
+            if slope is not None and not np.isclose(slope, knot):
+                raise ValueError(f"{path}: tables for slope {slope:g} deg at the {knot:g} deg knot")
+    for path, th, pu, _ in pairs:
+        if th.shape != P.IP_TABLE_SHAPE_V2 or pu.shape != P.IP_TABLE_SHAPE_V2:
+            raise ValueError(f"{path}: tables of shape {th.shape}, {pu.shape}; expected "
+                             f"{P.IP_TABLE_SHAPE_V2} per slope knot or {P.IP_TABLE_SHAPE}")
+    return (P.ip_tables_by_slope([q[1] for q in pairs]),
+            P.ip_tables_by_slope([q[2] for q in pairs]))

@@ -11,7 +11,13 @@ its own and tuning one speed cannot spoil another.
   bilinear in between, held constant beyond the outermost knots.
 * ``sched`` entries (balance and joint-level gains): shape ``(NV,) + shape``, scheduled over
   :data:`SPEED_KNOTS`, piecewise-linear in speed.
-* ``fixed`` entries (IP tables, mode switches) travel with the policy but are not searched.
+* ``ip_table`` entries (the learned IP foot-placement tables ``ip_theta_table``,
+  ``ip_push_table``): shape :data:`IP_TABLE_SHAPE` = (v_des grid, slope knots, omega grid);
+  :func:`at_command` blends the slope axis with the same tent weights in slope as the ``table``
+  entries, so the controller reads a (v_des, omega) table of :mod:`mjx_walk.ip_policy`. Not
+  searched by ES. Version-2 files (no slope axis) load with the table on every slope knot
+  (:func:`from_version2`).
+* ``fixed`` entries (mode switches) travel with the policy but are not searched.
 
 The speed knots are the paper's grid speeds, so on a grid speed only that knot's parameters act:
 the regional ES of :mod:`mjx_walk.optim.es` tunes each speed row independently and the pieces
@@ -31,7 +37,10 @@ SPEED_KNOTS: tuple[float, ...] = tuple(round(0.2 * i, 6) for i in range(1, 11)) 
 SLOPE_KNOTS_DEG: tuple[float, ...] = (-10.0, 0.0, 10.0)
 NV, NS = len(SPEED_KNOTS), len(SLOPE_KNOTS_DEG)
 _SLOPE_KNOTS_RAD = tuple(float(x) for x in np.deg2rad(SLOPE_KNOTS_DEG))
-IP_TABLE_SHAPE = (10, 32)  # (v_des grid, omega grid) of mjx_walk.ip_policy
+# (v_des grid, slope knots, omega grid): mjx_walk.ip_policy's (v_des, omega) table per slope knot
+IP_TABLE_SHAPE = (10, NS, 32)
+IP_TABLE_SHAPE_V2 = (10, 32)  # controller_version <= 2: one (v_des, omega) table for every slope
+_FLAT = SLOPE_KNOTS_DEG.index(0.0)  # the slope knot that ip_table_value reproduces exactly
 
 
 def _tent(xp, x, knots):
@@ -55,16 +64,41 @@ def speed_weights(xp, v):
     return _tent(xp, v, SPEED_KNOTS)
 
 
+def slope_weights(xp, sigma):
+    """(..., NS) interpolation weights of the slope ``sigma`` (rad) over the slope knots."""
+    return _tent(xp, sigma, _SLOPE_KNOTS_RAD)
+
+
 def features(xp, v, sigma):
     """(..., NV, NS) bilinear weights of the command ``(v m/s, sigma rad)`` over the knots; a
     ``table`` policy's value is ``(features * table).sum((-2, -1))``."""
-    ws = _tent(xp, sigma, _SLOPE_KNOTS_RAD)
-    return speed_weights(xp, v)[..., :, None] * ws[..., None, :]
+    return speed_weights(xp, v)[..., :, None] * slope_weights(xp, sigma)[..., None, :]
 
 
 def table_value(xp, phi, table):
     """Value of a ``table`` entry (NV, NS) at the command whose :func:`features` are ``phi``."""
     return (phi * table).sum((-2, -1))
+
+
+def ip_table_value(xp, ws, table):
+    """An ``ip_table`` entry (nv, NS, nw) at slope weights ``ws`` (..., NS) (:func:`slope_weights`):
+    the (..., nv, nw) table of :mod:`mjx_walk.ip_policy` at that slope, piecewise-linear in slope
+    between the knots. Written as the flat slice plus the weighted differences to it, so that a
+    table constant over slopes (a converted version-2 file) and flat ground give that slice
+    bit-exactly."""
+    flat = table[:, _FLAT, :]
+    return flat + (ws[..., None, :, None] * (table - flat[:, None, :])).sum(-2)
+
+
+def ip_tables_by_slope(slices) -> np.ndarray:
+    """One ``ip_table`` entry (nv, NS, nw) from NS (v_des, omega) tables, one per slope knot in
+    :data:`SLOPE_KNOTS_DEG` order (pass ``[t] * NS`` for one table on every slope)."""
+    a = np.stack([np.asarray(t, dtype=np.float64) for t in slices], axis=1)
+    if a.shape != IP_TABLE_SHAPE:
+        raise ValueError(f"IP tables: {len(slices)} slices of shape "
+                         f"{np.shape(slices[0]) if len(slices) else None}, expected {NS} of "
+                         f"shape {IP_TABLE_SHAPE_V2}")
+    return a
 
 
 def sched_value(xp, wv, gain):
@@ -88,8 +122,10 @@ class Entry:
     """One named parameter: default value, elementwise bounds, kind, documentation.
 
     ``kind``: ``table`` (NV, NS) over speed x slope knots, ``sched`` (NV,) + shape over speed
-    knots, ``fixed`` (not searched by ES). ``legacy``: the format-1 default (polynomial
-    coefficients for tables, the scalar for sched entries), from which the default is built.
+    knots, ``ip_table`` (:data:`IP_TABLE_SHAPE`, slope-blended, not searched), ``fixed`` (not
+    searched by ES). ``legacy``: the format-1 default (polynomial coefficients for tables, the
+    scalar for sched entries, one (v_des, omega) table for ip tables), from which the default
+    is built.
     """
 
     legacy: tuple | float
@@ -100,7 +136,7 @@ class Entry:
 
     @property
     def tunable(self) -> bool:
-        return self.kind != "fixed"
+        return self.kind not in ("fixed", "ip_table")
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d = from_legacy_value(self, np.asarray(self.legacy, dtype=np.float64))
@@ -122,6 +158,8 @@ def from_legacy_value(e: Entry, old: np.ndarray) -> np.ndarray:
         return (legacy_features(np, v, s) * old).sum(-1)
     if e.kind == "sched":
         return np.broadcast_to(old, (NV,) + old.shape).copy()
+    if e.kind == "ip_table":
+        return ip_tables_by_slope([old] * NS)
     return old
 
 
@@ -144,10 +182,10 @@ SPEC: dict[str, Entry] = {
     "fp_gain": Entry(0.5, 0.0, 2.0, doc="blend of the IP policy's correction to theta*"),
     "fp_kv": Entry(0.12, -0.2, 0.6, doc="continuous swing-target feedback on CoM speed, rad/(m/s)"),
     "ip_mode": Entry(0.0, 0.0, 1.0, "fixed", doc="0 analytic IP policy, 1 learned table"),
-    "ip_theta_table": Entry(np.full(IP_TABLE_SHAPE, 0.25).tolist(), 0.0, 0.8, "fixed",
-                            doc="learned IP policy theta_sw(v_des, omega), rad"),
-    "ip_push_table": Entry(np.zeros(IP_TABLE_SHAPE).tolist(), 0.0, 60.0, "fixed",
-                           doc="learned IP policy push-off p(v_des, omega), N s"),
+    "ip_theta_table": Entry(np.full(IP_TABLE_SHAPE_V2, 0.25).tolist(), 0.0, 0.8, "ip_table",
+                            doc="learned IP policy theta_sw(v_des, slope, omega), rad"),
+    "ip_push_table": Entry(np.zeros(IP_TABLE_SHAPE_V2).tolist(), 0.0, 60.0, "ip_table",
+                           doc="learned IP policy push-off p(v_des, slope, omega), N s"),
     # --- balance: velocity control (linear policy on the orbital-state error) -----------------
     "vel_gain": Entry((60.0, 20.0), (0.0, 0.0), (600.0, 300.0),
                       doc="ankle torque per orbital error [dE (J/kg), dL (m^2/s)], N m"),
@@ -172,6 +210,15 @@ def from_legacy(old: dict[str, Any]) -> dict[str, np.ndarray]:
     """A format-2 parameter dict from a format-1 one (polynomial policies, scalar gains)."""
     return {k: from_legacy_value(SPEC[k], old[k]) if k in SPEC else np.asarray(old[k])
             for k in old}
+
+
+def from_version2(old: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A version-3 parameter dict from a version-2 one: the ``ip_table`` entries of shape
+    :data:`IP_TABLE_SHAPE_V2` (no slope axis) repeated on every slope knot, the rest as is (same
+    behaviour: :func:`ip_table_value` of a slope-constant table is that table)."""
+    return {k: ip_tables_by_slope([old[k]] * NS)
+            if k in SPEC and SPEC[k].kind == "ip_table" and np.shape(old[k]) == IP_TABLE_SHAPE_V2
+            else old[k] for k in old}
 
 
 def legacy_shapes() -> dict[str, tuple[int, ...]]:
@@ -269,12 +316,16 @@ def check(params: dict[str, Any]) -> list[str]:
 
 def at_command(xp, params: dict[str, Any], v, sigma) -> dict[str, Any]:
     """The parameter values in force at the command ``(v m/s, sigma rad)``: ``table`` entries
-    become scalars, ``sched`` entries their per-knot shape, ``fixed`` entries pass through."""
+    become scalars, ``sched`` entries their per-knot shape, ``ip_table`` entries the (10, 32)
+    (v_des, omega) tables of :mod:`mjx_walk.ip_policy` at slope ``sigma`` (the same tent weights
+    in slope as the ``table`` entries), ``fixed`` entries pass through."""
     phi = features(xp, v, sigma)
     wv = speed_weights(xp, v)
+    ws = slope_weights(xp, sigma)
     out = {}
     for k, a in params.items():
         kind = SPEC[k].kind
         out[k] = (table_value(xp, phi, a) if kind == "table"
-                  else sched_value(xp, wv, a) if kind == "sched" else a)
+                  else sched_value(xp, wv, a) if kind == "sched"
+                  else ip_table_value(xp, ws, a) if kind == "ip_table" else a)
     return out

@@ -7,6 +7,11 @@ Version 2 (local control): posture policies are tables over speed x slope knots 
 scheduled over speed (:mod:`mjx_walk.params`). Version-1 files (policies linear in
 ``[1, v, sigma, v^2, v sigma]``, scalar gains) still load: they are sampled at the knots
 (:func:`mjx_walk.params.from_legacy`), exact on the knots and interpolated between them.
+Version 3: the learned IP foot-placement tables have a slope axis (v_des x slope knots x omega,
+:data:`mjx_walk.params.IP_TABLE_SHAPE`); version-2 files (and version-1 files, converted) load
+with their (v_des, omega) tables repeated on every slope knot
+(:func:`mjx_walk.params.from_version2`: the same behaviour), and say so in
+``meta["converted_from"]``.
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
@@ -32,9 +37,11 @@ from mjx_walk import params as P
 FORMAT = "mjx_walk.policy/1"
 FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for one day
 # Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
-# (tables over knots), the geometric fall check. Files without the key are version 1.
-CONTROLLER_VERSION = 2
-RUNNABLE_VERSIONS = (1, 2)  # version-1 parameters are converted (polynomials -> tables) on load
+# (tables over knots), the geometric fall check. 3: IP foot-placement tables with a slope axis.
+# Files without the key are version 1.
+CONTROLLER_VERSION = 3
+# converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis)
+RUNNABLE_VERSIONS = (1, 2, 3)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -136,6 +143,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
                               f"{bad} do not have their version-1 shapes")
         data = P.from_legacy(data)
         meta = dict(meta, converted_from="controller_version 1")
+    elif ver == 2:
+        data = P.from_version2(data)
+        meta = dict(meta, converted_from="controller_version 2")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
     if controller == "descriptive+mlp":
         from mjx_walk.residual import MLP

@@ -96,3 +96,33 @@ def test_video_without_gl_is_a_clear_message(tmp_path):
     assert p.returncode == 2 and len(lines) == 1, p.stderr
     assert "--video needs OpenGL" in lines[0] and "--gif" in lines[0], lines[0]
     assert "Traceback" not in p.stderr and not out.exists()
+
+
+def test_export_ip_tables_per_slope(tmp_path, capsys):
+    """``export --ip-tables A,B,C`` stacks one train-ip table per slope knot into the policy's
+    slope axis; one file goes on every slope; files out of knot order exit 2."""
+    import numpy as np
+
+    from mjx_walk import params as P
+    from mjx_walk import policy_io
+
+    rng = np.random.default_rng(0)
+    files = []
+    for s in P.SLOPE_KNOTS_DEG:
+        f = tmp_path / f"ip{s:+g}.npz"
+        np.savez(f, theta_table=rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2),
+                 push_table=rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2), slope_deg=np.float64(s))
+        files.append(str(f))
+    out = tmp_path / "p.npz"
+    assert cli.main(["export", "--ip-tables", ",".join(files), "--out", str(out)]) == 0
+    p, meta, _ = policy_io.load_policy(out)
+    assert p["ip_mode"] == 1.0 and p["ip_theta_table"].shape == P.IP_TABLE_SHAPE
+    assert meta["controller_version"] == 3
+    for j, f in enumerate(files):
+        np.testing.assert_array_equal(p["ip_theta_table"][:, j], np.load(f)["theta_table"])
+    assert cli.main(["export", "--ip-tables", files[1], "--out", str(out)]) == 0
+    p, _, _ = policy_io.load_policy(out)
+    np.testing.assert_array_equal(p["ip_push_table"][:, 2], np.load(files[1])["push_table"])
+    capsys.readouterr()
+    assert cli.main(["export", "--ip-tables", ",".join(files[::-1]), "--out", str(out)]) == 2
+    assert "--ip-tables" in capsys.readouterr().err

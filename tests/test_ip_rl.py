@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from mjx_walk import cpu, policy_io, scenario
+from mjx_walk import params as P
 from mjx_walk.optim import ip_rl
 
 TINY = {
@@ -60,7 +61,8 @@ def test_train_ip_writes_files_and_learns(tiny_run):
     assert {"iteration", "fitness_best", "fitness_mean", "env_steps", "wall_s"} <= set(rows[0])
     z = np.load(out / "ip_tables.npz", allow_pickle=False)
     for k in ["theta_table", "push_table", "dp_theta_table", "dp_push_table"]:
-        assert z[k].shape == (10, 32) and np.isfinite(z[k]).all()
+        assert z[k].shape == P.IP_TABLE_SHAPE_V2 == (10, 32) and np.isfinite(z[k]).all()
+    assert "slope_deg" not in z.files  # the paper's MDP has no slope
     assert json.loads((out / "report.json").read_text())["rl_return"] == report["rl_return"]
     # learning: a clear margin over the random policy (which falls within a few steps)
     assert report["rl_return"] > report["random_return"] + 3.0
@@ -86,24 +88,41 @@ def robot_run(tmp_path_factory):
     return out, report
 
 
-def _walk_table(tables, speed: float, prefix: str = "") -> dict:
-    """``speed`` (m/s) from rest, 10 s on the CPU runner: the shipped policy with ip_mode 1 and
-    the controller's tables (``prefix`` "" the RL policy's, "dp_" the DP's) of an
-    ip_tables.npz."""
-    base, _, _ = policy_io.load_policy(policy_io.SHIPPED)
-    with np.load(tables, allow_pickle=False) as z:
-        pol = dict(base, ip_mode=np.array(1.0), ip_theta_table=z[prefix + "theta_table"],
-                   ip_push_table=z[prefix + "push_table"])
-    out, _ = cpu.replay_json(cpu.Runner(), pol, scenario.make(speed, 0.0, None, "rest"), 10.0,
-                             policy="test")
+@pytest.fixture(scope="module")
+def uphill_run(tmp_path_factory):
+    """The same around the shipped policy's nominal on the +10 deg slope knot."""
+    out = tmp_path_factory.mktemp("ip_robot_up") / "run"
+    cfg = dict(TINY, target_gait={"policy": str(policy_io.SHIPPED), "slope_deg": 10.0})
+    ip_rl.train_ip(out, config=cfg, seed=0, quick=True, progress=False)
     return out
 
 
-def test_learned_table_walks_on_the_robot(robot_run, tiny_run):
+def _walk_table(tables, speed: float, prefix: str = "", slope_deg: float = 0.0) -> dict:
+    """``speed`` (m/s) from rest on ``slope_deg``, 10 s on the CPU runner: the shipped policy with
+    ip_mode 1 and foot-placement tables: ``tables`` an ip_tables.npz (``prefix`` "" the RL
+    policy's, "dp_" the DP's; its (v_des, omega) tables on every slope knot) or a pair of
+    slope-axis tables ``params.IP_TABLE_SHAPE``."""
+    base, _, _ = policy_io.load_policy(policy_io.SHIPPED)
+    if isinstance(tables, tuple):
+        th, pu = tables
+    else:
+        with np.load(tables, allow_pickle=False) as z:
+            th, pu = (P.ip_tables_by_slope([z[prefix + k]] * P.NS)
+                      for k in ("theta_table", "push_table"))
+    pol = dict(base, ip_mode=np.array(1.0), ip_theta_table=th, ip_push_table=pu)
+    out, _ = cpu.replay_json(cpu.Runner(), pol, scenario.make(speed, slope_deg, None, "rest"),
+                             10.0, policy="test")
+    return out
+
+
+def test_learned_table_walks_on_the_robot(robot_run, tiny_run, uphill_run):
     """The table learned around the robot's nominal walks 0.65 and 1.0 m/s from rest within
     10 %; the optimum of the paper's MDP (its DP table, which PPO approaches: 0.96 of its
     return), around the IP's own longer-stepping gait, does not: it falls at 1.0 m/s (and walks
-    0.51-0.61 m/s at 0.65, depending on the DP grid)."""
+    0.51-0.61 m/s at 0.65, depending on the DP grid). With the slope axis (the flat run's tables
+    on the -10 and 0 deg knots, the +10 deg run's on +10 deg) the learned tables also walk
+    1.0 m/s up +10 deg within 10 %, where the flat table on every slope (what a file without the
+    slope axis held) falls."""
     out, report = robot_run
     assert report["target"] == str(policy_io.SHIPPED)
     cfg = json.loads((out / "config.json").read_text())
@@ -115,3 +134,11 @@ def test_learned_table_walks_on_the_robot(robot_run, tiny_run):
         old = _walk_table(tiny_run[0] / "ip_tables.npz", v, "dp_")
         old_ok.append(not old["fell"] and old["speed_error"] < 0.10)
     assert not all(old_ok)
+    with (np.load(out / "ip_tables.npz", allow_pickle=False) as zf,
+          np.load(uphill_run / "ip_tables.npz", allow_pickle=False) as zu):
+        assert float(zf["slope_deg"]) == 0.0 and float(zu["slope_deg"]) == 10.0
+        sloped = tuple(P.ip_tables_by_slope([zf[k], zf[k], zu[k]])
+                       for k in ("theta_table", "push_table"))
+    r = _walk_table(sloped, 1.0, slope_deg=10.0)
+    assert not r["fell"] and r["speed_error"] < 0.10, r["mean_speed"]
+    assert _walk_table(out / "ip_tables.npz", 1.0, slope_deg=10.0)["fell"]

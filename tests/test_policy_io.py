@@ -106,3 +106,95 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path, default_params):
         policy_io.save_policy(path, dict(default_params, torso=np.full(5, np.inf)))
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["p.npz"]
+
+
+def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
+    """A version-2 file's (10, 32) foot-placement tables load as (10, 3, 32), the same on every
+    slope knot, so the controller reads exactly the old table on any slope; the shipped policy
+    (version 2) is converted the same way."""
+    rng = np.random.default_rng(1)
+    th, pu = rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2), rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2)
+    arrays = dict(_good(default_params), ip_theta_table=th, ip_push_table=pu,
+                  ip_mode=np.array(1.0))
+    path = tmp_path / "v2.npz"
+    _write(path, arrays)
+    params, meta, _ = policy_io.load_policy(path)
+    assert meta["converted_from"] == "controller_version 2"
+    assert params["ip_theta_table"].shape == P.IP_TABLE_SHAPE == (10, 3, 32)
+    for j in range(P.NS):
+        np.testing.assert_array_equal(params["ip_theta_table"][:, j], th)
+        np.testing.assert_array_equal(params["ip_push_table"][:, j], pu)
+    for deg in (-12.0, -10.0, -3.7, 0.0, 5.0, 8.3):
+        at = P.at_command(np, params, np.float64(0.9), np.float64(np.deg2rad(deg)))
+        np.testing.assert_array_equal(at["ip_theta_table"], th)  # bit-exact: same behaviour
+        np.testing.assert_array_equal(at["ip_push_table"], pu)
+    # re-saved, it is a version-3 file and loads unconverted
+    policy_io.save_policy(path, params, meta)
+    again, meta3, _ = policy_io.load_policy(path)
+    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 3
+    assert "converted_from" not in meta3
+    np.testing.assert_array_equal(again["ip_theta_table"], params["ip_theta_table"])
+    shipped, meta_s, _ = policy_io.load_policy(policy_io.SHIPPED)
+    assert meta_s["converted_from"] == "controller_version 2"
+    assert shipped["ip_theta_table"].shape == P.IP_TABLE_SHAPE
+    # a version-3 file without the slope axis is refused
+    _write(path, dict(_good(default_params), ip_theta_table=th,
+                      meta_json=np.array(json.dumps({"controller_version": 3}))))
+    with pytest.raises(policy_io.PolicyError, match="ip_theta_table' has shape"):
+        policy_io.load_policy(path)
+
+
+def test_at_command_blends_ip_tables_over_slope(default_params):
+    """Tables that differ by slope are blended with the posture tables' tent weights in slope:
+    a knot's slice on the knot, the mean of the 0 and +10 deg slices at +5 deg, held beyond
+    the outer knots; the same in numpy and jax."""
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(2)
+    th = rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE)
+    pu = rng.uniform(0.0, 30.0, P.IP_TABLE_SHAPE)
+    p = dict(default_params, ip_theta_table=th, ip_push_table=pu)
+
+    def at(deg, xp=np):
+        a = P.at_command(xp, p, xp.asarray(1.1), xp.asarray(np.deg2rad(deg)))
+        return np.asarray(a["ip_theta_table"]), np.asarray(a["ip_push_table"])
+
+    for j, deg in enumerate(P.SLOPE_KNOTS_DEG):
+        np.testing.assert_allclose(at(deg)[0], th[:, j], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(at(0.0)[0], th[:, 1])
+    np.testing.assert_allclose(at(5.0)[0], 0.5 * (th[:, 1] + th[:, 2]), atol=1e-15)
+    np.testing.assert_allclose(at(5.0)[1], 0.5 * (pu[:, 1] + pu[:, 2]), atol=1e-13)
+    np.testing.assert_allclose(at(-2.5)[0], 0.25 * th[:, 0] + 0.75 * th[:, 1], atol=1e-15)
+    np.testing.assert_allclose(at(-14.0)[0], th[:, 0], atol=1e-15)
+    # the slope weights are the posture tables': a table entry built from the same slices agrees
+    sa = P.at_command(np, dict(default_params, step_angle=th[:, :, 7]),
+                      np.asarray(P.SPEED_KNOTS[3]), np.asarray(np.deg2rad(3.0)))["step_angle"]
+    assert sa == pytest.approx(at(3.0)[0][3, 7], abs=1e-12)
+    np.testing.assert_allclose(at(5.0, jnp)[0], at(5.0)[0], rtol=1e-6)
+
+
+def test_read_tables_stacks_runs_per_slope(tmp_path):
+    """``ip_policy.read_tables``: one (10, 32) file goes on every slope; three files, one per
+    slope knot, are stacked, and a file whose recorded target slope is not its knot's is
+    refused."""
+    from mjx_walk import ip_policy
+
+    rng = np.random.default_rng(3)
+    files = []
+    for s in P.SLOPE_KNOTS_DEG:
+        f = tmp_path / f"t{s:+g}.npz"
+        np.savez(f, theta_table=rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2),
+                 push_table=rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2), slope_deg=np.float64(s))
+        files.append(f)
+    th, pu = ip_policy.read_tables(files)
+    assert th.shape == pu.shape == P.IP_TABLE_SHAPE
+    for j, f in enumerate(files):
+        with np.load(f) as z:
+            np.testing.assert_array_equal(th[:, j], z["theta_table"])
+            np.testing.assert_array_equal(pu[:, j], z["push_table"])
+    one, _ = ip_policy.read_tables(files[1:2])
+    np.testing.assert_array_equal(one, np.repeat(th[:, 1:2], P.NS, axis=1))
+    with pytest.raises(ValueError, match="slope 10 deg at the -10 deg knot"):
+        ip_policy.read_tables(files[::-1])
+    with pytest.raises(ValueError, match="give 1 file or 3"):
+        ip_policy.read_tables(files[:2])

@@ -332,16 +332,18 @@ def robot_gain(policy: dict, vdes: np.ndarray) -> np.ndarray:
 def robot_tables(
     policy_fn, robot_policy: dict, *, blend: bool = True, slope: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """An IP policy as the controller's foot-placement tables for ``robot_policy``.
+    """An IP policy as the controller's foot-placement tables for ``robot_policy`` on one slope.
 
     ``policy_fn`` (``(omega, v_des) -> (theta_sw, push)``, e.g. ``table_policy`` of a DP around
-    ``robot_target(robot_policy, ...)``) is tabulated on the controller's grid; with ``blend``
-    each row applies the policy's ``fp_gain`` of its correction to the target gait
-    (``ip_policy.blend``), as the controller's analytic search is applied: the IP model lacks
-    the stance ankle's velocity control, which on the robot does the rest of the correction.
+    ``robot_target(robot_policy, ..., slope)``) is tabulated on the controller's grid; with
+    ``blend`` each row applies the policy's ``fp_gain`` of its correction to the target gait on
+    ``slope`` (rad; ``ip_policy.blend``), as the controller's analytic search is applied: the IP
+    model lacks the stance ankle's velocity control, which on the robot does the rest of the
+    correction.
 
     Returns:
-      ``(theta_table, push_table)``, shape ``params.IP_TABLE_SHAPE`` (rad, N s).
+      ``(theta_table, push_table)``, shape ``params.IP_TABLE_SHAPE_V2`` (rad, N s): one slope's
+      slice of a policy's tables (``robot_tables_by_slope`` builds all of them).
     """
     th, pu = ip_policy.tabulate(policy_fn)
     if not blend:
@@ -349,3 +351,21 @@ def robot_tables(
     v = ip_policy.IP_TABLE_VDES
     target = robot_target(robot_policy, v, slope)
     return ip_policy.blend(th, pu, target, robot_gain(robot_policy, v))
+
+
+def robot_tables_by_slope(
+    policy_fns, robot_policy: dict, *, blend: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """A policy's foot-placement tables with their slope axis: ``robot_tables`` of
+    ``policy_fns[j]`` (e.g. the DP around ``robot_target`` on that slope) on each slope knot
+    ``params.SLOPE_KNOTS_DEG[j]``.
+
+    Args:
+      policy_fns: ``params.NS`` callables ``(omega, v_des) -> (theta_sw, push)``, one per knot.
+      robot_policy: the robot's parameter dict (``step_angle``, ``fp_gain``).
+    Returns:
+      ``(theta_table, push_table)``, shape ``params.IP_TABLE_SHAPE`` (rad, N s).
+    """
+    pairs = [robot_tables(fn, robot_policy, blend=blend, slope=float(np.deg2rad(s)))
+             for fn, s in zip(policy_fns, P.SLOPE_KNOTS_DEG, strict=True)]
+    return P.ip_tables_by_slope([q[0] for q in pairs]), P.ip_tables_by_slope([q[1] for q in pairs])

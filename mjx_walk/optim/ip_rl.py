@@ -11,7 +11,7 @@ Training start states mix uniform omega_0 with omega_0 near the gait (incl. near
 
 Target gait (``target_gait``): None is the paper's MDP (reward ``ip.reward``, the IP's own
 reward-optimal gait ``ip.nominal_gait`` as the nominal). A robot policy's own nominal step instead
-(``ip_dp.robot_target``: its ``step_angle`` table on flat ground, omega* and p* of
+(``ip_dp.robot_target``: its ``step_angle`` table at ``slope_deg``, omega* and p* of
 ``controller.nominal``) makes the learned table a feedback around the gait the robot was tuned
 for: reward ``ip.tracking_reward``, actions in ``target_box`` around (theta*, p*) (action 0 is the
 target; [-1, 1] spans the box), and the tables written for the controller apply the robot
@@ -512,8 +512,10 @@ def train_ip(
     its ``fp_gain`` of the correction, ``ip_dp.robot_tables``; dp_theta_table, dp_push_table:
     the same for the DP policy; raw_theta_table, raw_push_table, raw_dp_theta_table,
     raw_dp_push_table: the policies themselves (equal to the above without a target);
-    vdes_grid, omega_grid; shape (10, 32)), ``report.json`` and the PNGs of
-    ``mjx_walk.plots_ip``; all written atomically.
+    vdes_grid, omega_grid; shape (10, 32): one MDP is one slope; with a target gait also
+    slope_deg, its slope: ``ip_policy.read_tables`` stacks the runs of the slope knots into a
+    policy's slope axis), ``report.json`` and the PNGs of ``mjx_walk.plots_ip``; all written
+    atomically.
 
     Args:
       out_dir: output folder (created).
@@ -630,6 +632,8 @@ def train_ip(
                        f"{name}theta_table": th_c, f"{name}push_table": pu_c})
     th_r, pu_r = tables["raw_theta_table"], tables["raw_push_table"]
     tab_ret = _returns(cfg, lambda w, v, vi: ip_policy.evaluate(th_r, pu_r, w, v))
+    if robot is not None:
+        tables["slope_deg"] = np.float64(cfg["target_gait"]["slope_deg"])
     _atomic_npz(out / "ip_tables.npz", **tables, vdes_grid=ip_policy.IP_TABLE_VDES,
                 omega_grid=ip_policy.IP_TABLE_OMEGA)
 
