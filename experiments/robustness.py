@@ -230,7 +230,8 @@ def write_report(out: Path, data: dict) -> None:
         speeds = sorted({r["speed_cmd"] for v in T.values() for r in v["runs"]})
         md += ["## Step terrain", "",
                f"Walking start on flat ground, {TERRAIN_DURATION:g} s; the ground steps at the "
-               "given distances from the start (`--terrain`, plain MuJoCo only). The controller "
+               "given distances from the start (`--terrain`, measured in plain MuJoCo; MJX runs "
+               "the same terrain, one compile per terrain). The controller "
                "is blind to the ground height; only contact sensing and the fall check measure "
                "from the local ground. ok = accepted, fell, else the mean speed of the last 5 s.",
                "", "| sequence | `--terrain` | " + " | ".join(f"{v:g} m/s" for v in speeds)
@@ -251,15 +252,16 @@ def write_report(out: Path, data: dict) -> None:
     else:
         md += ["## Step terrain", "", "Not measured in this report.", ""]
     md += ["## What this does not measure", "",
-           "- Step terrain runs in plain MuJoCo only: `--terrain` on `--backend mjx` exits 2 "
-           "(per-environment ground geometry in one compiled MJX batch is not built).",
+           "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
+           "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "
+           "the two agree over a 3 cm step), but no terrain sweep ran on MJX.",
            "- The actuation delay is applied in whole 4 ms control periods (`--delay-ms` is "
            "rounded), on top of the 2 ms by which both runners' kinematics already lag.",
            "- `ip_viable` is a level-ground point-mass model with an instantaneous push at the "
            "push's midpoint, mapped onto the IP's own steady step; it ignores double support, "
            "ankle torque and a backward step, which is where it disagrees with the robot.",
            "- The shipped policy was not retuned for this report; its last ES stage "
-           "(`experiments/results/cpu_campaign/stage3_config.json`) saw one 8 N s forward push "
+           "(`experiments/results/cpu_campaign/stage4_config.json`) saw one 8 N s forward push "
            "(40 N x 0.2 s at 4 s, every second seed), no backward push and no model or sensing "
            "randomisation.",
            ""]
