@@ -134,8 +134,9 @@ def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
     assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 3
     assert "converted_from" not in meta3
     np.testing.assert_array_equal(again["ip_theta_table"], params["ip_theta_table"])
-    shipped, meta_s, _ = policy_io.load_policy(policy_io.SHIPPED)
-    assert meta_s["converted_from"] == "controller_version 2"
+    shipped, meta_s, _ = policy_io.load_policy(policy_io.SHIPPED)  # written by this version
+    assert meta_s["controller_version"] == policy_io.CONTROLLER_VERSION
+    assert "converted_from" not in meta_s
     assert shipped["ip_theta_table"].shape == P.IP_TABLE_SHAPE
     # a version-3 file without the slope axis is refused
     _write(path, dict(_good(default_params), ip_theta_table=th,
