@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # One chunk of the grid campaign on the GPU machine (from the repo root):
 #   experiments/gpu_chunk.sh BUDGET_S [POPSIZE]
-# Carry .whl and (after the first chunk) runs/grid_campaign.tgz; everything comes back in $OUT:
-# run.tgz (the whole run folder, to carry into the next chunk), policy.npz, metrics.csv,
-# chunks.jsonl, machine.txt.
+# Carry .whl and (after the first chunk) runs/grid_campaign.tgz; everything comes back in $OUT
+# (at most 8 files): run.tgz (the whole run folder with policy.npz and config.json, to carry into
+# the next chunk), metrics.csv, chunks.jsonl, machine.txt, bench.jsonl, grid_*.json.
 set -u
 budget=${1:-420}; pop=${2:-}
 . experiments/gpu_env.sh
@@ -18,7 +18,8 @@ if [ -n "${BENCH:-}" ]; then
   python3 -m mjx_walk.cli bench --batch "$BENCH" --duration 2 2>&1 | grep -v -i warp \
     | tee "$OUT/bench.jsonl" | tail -4; fi
 python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -5
-cp runs/grid_campaign/{policy.npz,metrics.csv,chunks.jsonl,config.json} "$OUT/" 2>/dev/null
+# at most 8 files come back: the run folder (policy, config, checkpoints) is in run.tgz
+cp runs/grid_campaign/{metrics.csv,chunks.jsonl} "$OUT/" 2>/dev/null
 tail -3 runs/grid_campaign/metrics.csv | cut -c1-400
 # optional: EVAL=1 grades the chunk's policy on this card with the MJX grid (all 300 nominal runs,
 # 20 s; and issue 13's combined variation, 10 s, walking start), JSON in $OUT

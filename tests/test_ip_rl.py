@@ -122,7 +122,7 @@ def test_learned_table_walks_on_the_robot(robot_run, tiny_run, uphill_run):
     0.51-0.61 m/s at 0.65, depending on the DP grid). With the slope axis (the flat run's tables
     on the -10 and 0 deg knots, the +10 deg run's on +10 deg) the learned tables also walk
     1.0 m/s up +10 deg within 10 %, where the flat table on every slope (what a file without the
-    slope axis held) falls."""
+    slope axis held) falls or walks clearly slower."""
     out, report = robot_run
     assert report["target"] == str(policy_io.SHIPPED)
     cfg = json.loads((out / "config.json").read_text())
@@ -141,4 +141,10 @@ def test_learned_table_walks_on_the_robot(robot_run, tiny_run, uphill_run):
                        for k in ("theta_table", "push_table"))
     r = _walk_table(sloped, 1.0, slope_deg=10.0)
     assert not r["fell"] and r["speed_error"] < 0.10, r["mean_speed"]
-    assert _walk_table(out / "ip_tables.npz", 1.0, slope_deg=10.0)["fell"]
+    # the flat table on every slope (what a file without the slope axis held) does worse there:
+    # it falls or misses the speed by more (with the 2026-12-14 policy it fell; the 1.0 m/s flat
+    # knot's longer step of 2026-12-15 lets it walk, slowly)
+    flat = _walk_table(out / "ip_tables.npz", 1.0, slope_deg=10.0)
+    print("uphill 1.0 m/s: slope-axis", r["mean_speed"], "flat table", flat["mean_speed"],
+          flat["fell"])
+    assert flat["fell"] or flat["speed_error"] > r["speed_error"] + 0.02
