@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import host
+from mjx_walk import host, report
 from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
 
@@ -83,17 +83,7 @@ def paper_claims(policy: str) -> dict:
 
 
 def table(runs: list[dict]) -> str:
-    speeds = sorted({r["speed_cmd"] for r in runs})
-    slopes = sorted({r["slope_deg"] for r in runs})
-    lines = ["| slope \\ speed (m/s) | " + " | ".join(f"{v:g}" for v in speeds) + " |",
-             "|---|" + "---|" * len(speeds)]
-    for s in slopes:
-        row = []
-        for v in speeds:
-            rs = [r for r in runs if r["speed_cmd"] == v and r["slope_deg"] == s]
-            row.append(f"{sum(acceptance(r) for r in rs)}/{len(rs)}")
-        lines.append(f"| {s:+g} deg | " + " | ".join(row) + " |")
-    return "\n".join(lines)
+    return "\n".join(report.grid_table(runs))
 
 
 def main() -> None:

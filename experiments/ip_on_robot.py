@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import controller, cpu, host, ip, ip_policy, metrics, policy_io, scenario
+from mjx_walk import controller, cpu, host, ip, ip_policy, metrics, policy_io, report, scenario
 from mjx_walk import params as P
 from mjx_walk.optim import ip_dp, ip_rl
 
@@ -178,18 +178,7 @@ def full_grid(policy_file: Path, out_json: Path, duration: float = 20.0,
 
 def grid_table(runs: list[dict]) -> list[str]:
     """Accepted / runs per (slope, speed) cell as Markdown lines (falls marked ``F``)."""
-    speeds = sorted({r["speed_cmd"] for r in runs})
-    slopes = sorted({r["slope_deg"] for r in runs})
-    lines = ["| slope \\ speed (m/s) | " + " | ".join(f"{v:g}" for v in speeds) + " |",
-             "|---|" + "---|" * len(speeds)]
-    for s in slopes:
-        row = []
-        for v in speeds:
-            rs = [r for r in runs if r["speed_cmd"] == v and r["slope_deg"] == s]
-            f = sum(bool(r["fell"]) for r in rs)
-            row.append(f"{sum(r['accepted'] for r in rs)}/{len(rs)}" + (f" {f}F" if f else ""))
-        lines.append(f"| {s:+g} deg | " + " | ".join(row) + " |")
-    return lines
+    return report.grid_table(runs, mark_falls=True)
 
 
 DIAG_VARIANTS = ("dp_robot", "analytic_tab")
