@@ -180,14 +180,14 @@ def validate_sample_spec(spec: dict, n_seeds: int) -> dict:
     return out
 
 
-def sample(scn, seed_index, spec: dict, rng_seed: int = 0):
+def sample(scn, spec: dict, rng_seed: int = 0):
     """The scenario batch ``scn`` (numpy) with variations drawn uniformly from ``spec``
-    (:func:`validate_sample_spec`) for the environments whose ``seed_index`` is in
+    (:func:`validate_sample_spec`) for the environments whose seed index (``scn.seed``) is in
     ``spec["seeds"]``; the others stay nominal. Deterministic in ``rng_seed``, so an ES fitness
     sees the same varied models every generation (and after ``--resume``)."""
     rng = np.random.default_rng(rng_seed)
     n = np.asarray(scn.speed).shape[0]
-    on = np.isin(np.asarray(seed_index), spec["seeds"])
+    on = np.isin(np.asarray(scn.seed), spec["seeds"])
     fields = {}
     for k in SAMPLE_KEYS:
         u = rng.uniform(*(spec.get(k) or (0.0, 0.0)), size=n)  # drawn always: stable streams

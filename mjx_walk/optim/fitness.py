@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from mjx_walk.arrays import namespace
 from mjx_walk.metrics import accepted, speed_error
 
@@ -117,8 +119,6 @@ RUN_KEYS = ("fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_
 def of_runs(runs: list[dict], duration: float, weights: dict | None = None) -> float:
     """The fitness of a set of ``replay`` JSON runs (the plain-MuJoCo sweeps' score): the same
     terms and weights as the ES, averaged over the runs."""
-    import numpy as np
-
     s = {k: np.array([r[k] if r[k] is not None else -1.0 for r in runs], dtype=float)
          for k in RUN_KEYS}
     s["fell"] = np.array([r["fell"] for r in runs])

@@ -58,7 +58,7 @@ def scenarios_of(cfg: dict) -> scenario.Scenario:
     spec = cfg.get("variation")
     if spec:
         spec = variation.validate_sample_spec(spec, int(cfg["seeds"]))
-        scn = variation.sample(scn, np.asarray(scn.seed), spec)
+        scn = variation.sample(scn, spec)
     return scn
 
 
