@@ -29,3 +29,24 @@ def sim():
     from mjx_walk import rollout
 
     return rollout.Sim()
+
+
+@pytest.fixture
+def slope_table_files(tmp_path):
+    """``make(seed)``: three train-ip style ``ip_tables.npz`` files in ``tmp_path``, one per slope
+    knot (random (v_des, omega) tables, their ``slope_deg`` recorded), in knot order."""
+    import numpy as np
+
+    from mjx_walk import params as P
+
+    def make(seed: int) -> list:
+        rng = np.random.default_rng(seed)
+        files = []
+        for s in P.SLOPE_KNOTS_DEG:
+            f = tmp_path / f"ip{s:+g}.npz"
+            np.savez(f, theta_table=rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2),
+                     push_table=rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2), slope_deg=np.float64(s))
+            files.append(f)
+        return files
+
+    return make

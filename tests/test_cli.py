@@ -98,7 +98,7 @@ def test_video_without_gl_is_a_clear_message(tmp_path):
     assert "Traceback" not in p.stderr and not out.exists()
 
 
-def test_export_ip_tables_per_slope(tmp_path, capsys):
+def test_export_ip_tables_per_slope(tmp_path, capsys, slope_table_files):
     """``export --ip-tables A,B,C`` stacks one train-ip table per slope knot into the policy's
     slope axis; one file goes on every slope; files out of knot order exit 2."""
     import numpy as np
@@ -106,13 +106,7 @@ def test_export_ip_tables_per_slope(tmp_path, capsys):
     from mjx_walk import params as P
     from mjx_walk import policy_io
 
-    rng = np.random.default_rng(0)
-    files = []
-    for s in P.SLOPE_KNOTS_DEG:
-        f = tmp_path / f"ip{s:+g}.npz"
-        np.savez(f, theta_table=rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2),
-                 push_table=rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2), slope_deg=np.float64(s))
-        files.append(str(f))
+    files = [str(f) for f in slope_table_files(0)]
     out = tmp_path / "p.npz"
     assert cli.main(["export", "--ip-tables", ",".join(files), "--out", str(out)]) == 0
     p, meta, _ = policy_io.load_policy(out)

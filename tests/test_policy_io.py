@@ -174,19 +174,13 @@ def test_at_command_blends_ip_tables_over_slope(default_params):
     np.testing.assert_allclose(at(5.0, jnp)[0], at(5.0)[0], rtol=1e-6)
 
 
-def test_read_tables_stacks_runs_per_slope(tmp_path):
+def test_read_tables_stacks_runs_per_slope(slope_table_files):
     """``ip_policy.read_tables``: one (10, 32) file goes on every slope; three files, one per
     slope knot, are stacked, and a file whose recorded target slope is not its knot's is
     refused."""
     from mjx_walk import ip_policy
 
-    rng = np.random.default_rng(3)
-    files = []
-    for s in P.SLOPE_KNOTS_DEG:
-        f = tmp_path / f"t{s:+g}.npz"
-        np.savez(f, theta_table=rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2),
-                 push_table=rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2), slope_deg=np.float64(s))
-        files.append(f)
+    files = slope_table_files(3)
     th, pu = ip_policy.read_tables(files)
     assert th.shape == pu.shape == P.IP_TABLE_SHAPE
     for j, f in enumerate(files):
