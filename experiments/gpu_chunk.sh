@@ -13,6 +13,8 @@ args=(--out runs/grid_campaign --time-budget "$budget" --resume --pack "$OUT/run
 if [ -f runs/grid_campaign.tgz ]; then args+=(--unpack runs/grid_campaign.tgz)
 else args+=(--base "${BASE:-checkpoints/default.npz}"); fi  # first chunk: the shipped policy or $BASE
 [ -n "$pop" ] && args+=(--popsize "$pop")
+# optional: SETS='speeds=[1.4,2.0] sigma=0.15' overrides config keys (space-separated KEY=JSON)
+for kv in ${SETS:-}; do args+=(--set "$kv"); done
 # optional: BENCH=1024,16384 runs `mjx-walk bench` first (closed-loop steps/s on this card)
 if [ -n "${BENCH:-}" ]; then
   python3 -m mjx_walk.cli bench --batch "$BENCH" --duration 2 2>&1 | grep -v -i warp \

@@ -4,7 +4,10 @@ Four parts, each a small pure function that :func:`step` composes (:func:`superv
 :func:`balance` + :func:`swing_leg` + :func:`velocity`, :func:`posture`, joint PD in each):
   1. supervisory state machine over foot contacts (stance leg, touchdown, mid-stance); "flight"
      (no foot on the floor) is only a flag here (``Info.flight``, summed as ``flight_time_s``):
-     the controller keeps its stance assignment and laws through it, it changes no torque;
+     the controller keeps its stance assignment and laws through it, it changes no torque; a
+     back step (``back_step`` on, controller_version 4) catches a pendulum that swings back
+     behind the stance foot (a backward push it cannot vault): the swing foot goes behind the
+     capture point and its landing there is a touchdown;
   2. balance: foot placement from an IP policy (theta_sw, push p) chosen at each mid-stance from
      omega_k, and velocity control by a linear policy from the orbital error to stance-ankle torque;
   3. posture: torso pitch (held by the stance hip), stance knee, swing-knee touchdown angle, each a
@@ -36,6 +39,9 @@ MAX_SWING = 0.7  # s
 COP_TOE = 0.15  # m: usable centre-of-pressure lever ahead of the ankle (toe at 0.18)
 COP_HEEL = 0.04  # m: behind the ankle (heel at 0.05)
 MIN_STEP = 0.08  # m: the shortest step that counts as a touchdown
+BACK_RATE = 0.05  # rad/s: the IP swinging back (theta < 0) faster than this calls a back step
+BACK_MARGIN = 0.05  # m: a back step lands this far behind the capture point
+BACK_HIP = 40.0  # N m: swing-hip torque limit of a back step
 
 
 class CtrlState(NamedTuple):
@@ -49,6 +55,7 @@ class CtrlState(NamedTuple):
     theta_sw: Any  # rad: current IP step-angle decision
     push: Any  # N s: current push-off decision
     foot_x: Any  # m: stance foot (ankle) position along the floor
+    back: Any = False  # bool: a back step is under way (the IP falls back behind the foot)
 
 
 class Info(NamedTuple):
@@ -117,6 +124,7 @@ def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) ->
         theta_sw=theta_star,
         push=push_star,
         foot_x=zero + foot_x,
+        back=xp.asarray(False),
     )
 
 
@@ -154,21 +162,26 @@ class Balance(NamedTuple):
     theta_sw: Any  # rad, step angle decision
     push: Any  # N s, push-off decision
     mid_done: Any  # bool, mid-stance passed (after this step)
+    back: Any = False  # bool, a back step is under way
 
 
 def supervise(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> Phase:
     """1. Supervisory state machine: a touchdown of the swing foot (after ``min_swing`` and ahead
-    of the stance foot: a trailing toe scuff is no step) switches the stance leg."""
+    of the stance foot: a trailing toe scuff is no step; during a back step, behind it) switches
+    the stance leg."""
     sw0 = 1 - cs.stance
     sw_contact = xp.where(sw0 == 0, obs.contact[0], obs.contact[1])
     ax_sw0 = xp.where(sw0 == 0, obs.ankle[0, 0], obs.ankle[1, 0])
-    touchdown = sw_contact & (cs.t_step > p["min_swing"]) & (ax_sw0 > cs.foot_x + MIN_STEP)
+    landed = sw_contact & (cs.t_step > p["min_swing"])
+    back_td = landed & cs.back & (ax_sw0 < cs.foot_x - MIN_STEP)
+    touchdown = (landed & (ax_sw0 > cs.foot_x + MIN_STEP)) | back_td
     return Phase(
         touchdown=touchdown,
         stance=xp.where(touchdown, sw0, cs.stance),
         t_step=xp.where(touchdown, 0.0, cs.t_step + dt),
         foot_x=xp.where(touchdown, ax_sw0, cs.foot_x),
-        mid_done=cs.mid_done & ~touchdown,
+        # a back step lands behind the CoM: that stance starts past its mid-stance
+        mid_done=(cs.mid_done & ~touchdown) | back_td,
         flight=~(obs.contact[0] | obs.contact[1]),
     )
 
@@ -192,22 +205,33 @@ def balance(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, slope,
     theta_sw, push = cond(
         xp, crossing, lambda: ip_decision(xp, p, theta_dot, v_des, slope, l_ip, mass),
         lambda: (cs.theta_sw, cs.push))
+    # Back step: the IP swings back behind the stance foot (a backward push that it cannot vault);
+    # from the first touchdown on (a standing start on an uphill sways back before its first
+    # step), latched until the swing foot lands behind the stance foot.
+    falls_back = (p["back_step"] > 0.5) & (theta < 0.0) & (theta_dot < -BACK_RATE) & (cs.steps >= 1)
+    back = ~ph.touchdown & (cs.back | falls_back)
     return Balance(theta=theta, theta_dot=theta_dot, leg=l_ip,
                    omega_k=xp.where(crossing, theta_dot, cs.omega_k), theta_sw=theta_sw,
-                   push=push, mid_done=ph.mid_done | crossing)
+                   push=push, mid_done=ph.mid_done | crossing, back=back)
 
 
 def swing_leg(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, t_step, v_des, slope):
     """2b. Foot placement by the swing leg: the swing hip drives the thigh to the landing pose
     where the IP touches down at theta_sw (with CoM-speed feedback ``fp_kv``); the swing knee is
     flexed for clearance, then extended to the touchdown policy's angle; the swing foot is held
-    parallel to the floor. Returns ``(tau_hip, tau_knee, tau_ankle)`` of the swing leg (N m)."""
+    parallel to the floor. During a back step the landing point is ``BACK_MARGIN`` behind the
+    LIP capture point (CoM + velocity / sqrt(g / z)) and the swing hip's torque is capped at
+    ``BACK_HIP`` (the swing foot starts loaded on the floor: a full-gain hip swing pushes the
+    robot over it). Returns ``(tau_hip, tau_knee, tau_ankle)`` of the swing leg (N m)."""
     h_sw, k_sw, a_sw = legs.sw
     hd_sw, kd_sw, ad_sw = legs.sw_rate
     sw_knee_td = p["sw_knee"]
     v_fw = desc.forward_speed(xp, obs, slope)
     th_eff = bal.theta_sw + p["fp_kv"] * (v_fw - v_des)
     x_target = obs.com[0] + obs.com[1] * xp.tan(th_eff - slope)
+    # Back step: the IP falls back behind the stance foot; land behind the capture point
+    x_cp = obs.com[0] + obs.com_vel[0] * xp.sqrt(xp.maximum(obs.com[1], 0.3) / G)
+    x_target = xp.where(bal.back, x_cp - BACK_MARGIN, x_target)
     # Hip-to-ankle vector of the landing pose; the thigh leads it by the knee's half-angle.
     dz = xp.maximum(obs.hip[1] - 0.06, 0.3)
     leg_angle = xp.arctan2(x_target - obs.hip[0], dz)
@@ -217,10 +241,12 @@ def swing_leg(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, t_step, v_de
     # Swing knee: flexed for clearance in early swing and while the thigh is still well short of
     # its landing angle (so the landing point, not a timer, sets the touchdown), then extended to
     # the touchdown angle; MAX_SWING caps the wait so an unreachable target cannot stall the step.
-    short = (thigh_sw < thigh_target - EXTEND_ANGLE) & (t_step < MAX_SWING)
+    far = xp.where(bal.back, xp.abs(thigh_sw - thigh_target), thigh_target - thigh_sw)
+    short = (far > EXTEND_ANGLE) & (t_step < MAX_SWING)
     flexed = (t_step < p["flex_time"]) | short
     sw_knee_target = xp.where(flexed, p["sw_flex"], sw_knee_td)
     tau_hip = _pd(p["swing_hip_pd"], thigh_target - thigh_sw, hd_sw - obs.pitch_vel)
+    tau_hip = xp.where(bal.back, xp.clip(tau_hip, -BACK_HIP, BACK_HIP), tau_hip)
     tau_knee = _pd(p["swing_knee_pd"], sw_knee_target - k_sw, kd_sw)
     a_sw_target = obs.pitch - h_sw + k_sw + SWING_TOE_UP  # swing foot parallel to the floor
     tau_ankle = _pd(p["ankle_pd"], a_sw_target - a_sw, ad_sw)
@@ -295,6 +321,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         theta_sw=bal.theta_sw,
         push=bal.push,
         foot_x=ph.foot_x,
+        back=bal.back,
     )
     info = Info(touchdown=ph.touchdown, foothold=ph.foot_x, theta=bal.theta, flight=ph.flight,
                 stance_knee=legs.st[1])

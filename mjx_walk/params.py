@@ -181,6 +181,9 @@ SPEC: dict[str, Entry] = {
     # --- balance: foot placement -------------------------------------------------------------
     "fp_gain": Entry(0.5, 0.0, 2.0, doc="blend of the IP policy's correction to theta*"),
     "fp_kv": Entry(0.12, -0.2, 0.6, doc="continuous swing-target feedback on CoM speed, rad/(m/s)"),
+    "back_step": Entry(1.0, 0.0, 1.0, "fixed",
+                       doc="1: step back behind the capture point when the IP falls back "
+                           "(controller_version 4); 0: no back step (older files)"),
     "ip_mode": Entry(0.0, 0.0, 1.0, "fixed", doc="0 analytic IP policy, 1 learned table"),
     "ip_theta_table": Entry(np.full(IP_TABLE_SHAPE_V2, 0.25).tolist(), 0.0, 0.8, "ip_table",
                             doc="learned IP policy theta_sw(v_des, slope, omega), rad"),

@@ -38,10 +38,11 @@ FORMAT = "mjx_walk.policy/1"
 FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for one day
 # Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
 # (tables over knots), the geometric fall check. 3: IP foot-placement tables with a slope axis.
-# Files without the key are version 1.
-CONTROLLER_VERSION = 3
-# converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis)
-RUNNABLE_VERSIONS = (1, 2, 3)
+# 4: the back step (parameter ``back_step``). Files without the key are version 1.
+CONTROLLER_VERSION = 4
+# converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis),
+# versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged)
+RUNNABLE_VERSIONS = (1, 2, 3, 4)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -146,6 +147,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
     elif ver == 2:
         data = P.from_version2(data)
         meta = dict(meta, converted_from="controller_version 2")
+    if ver < 4 and "back_step" not in data:
+        data["back_step"] = np.float64(0.0)
+        meta.setdefault("converted_from", f"controller_version {ver}")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
     if controller == "descriptive+mlp":
         from mjx_walk.residual import MLP

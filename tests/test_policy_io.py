@@ -128,10 +128,10 @@ def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
         at = P.at_command(np, params, np.float64(0.9), np.float64(np.deg2rad(deg)))
         np.testing.assert_array_equal(at["ip_theta_table"], th)  # bit-exact: same behaviour
         np.testing.assert_array_equal(at["ip_push_table"], pu)
-    # re-saved, it is a version-3 file and loads unconverted
+    # re-saved, it is a current-version file and loads unconverted
     policy_io.save_policy(path, params, meta)
     again, meta3, _ = policy_io.load_policy(path)
-    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 3
+    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 4
     assert "converted_from" not in meta3
     np.testing.assert_array_equal(again["ip_theta_table"], params["ip_theta_table"])
     shipped, meta_s, _ = policy_io.load_policy(policy_io.SHIPPED)  # written by this version
@@ -193,3 +193,19 @@ def test_read_tables_stacks_runs_per_slope(slope_table_files):
         ip_policy.read_tables(files[::-1])
     with pytest.raises(ValueError, match="give 1 file or 3"):
         ip_policy.read_tables(files[:2])
+
+
+def test_version_3_file_loads_without_the_back_step(tmp_path, default_params):
+    """A version-3 file has no ``back_step``: it loads with the back step off (its behaviour
+    unchanged), marked converted; a current file keeps its value."""
+    arrays = {k: v for k, v in _good(default_params).items() if k != "back_step"}
+    path = tmp_path / "v3.npz"
+    _write(path, dict(arrays, meta_json=np.array(json.dumps({"controller_version": 3}))))
+    params, meta, _ = policy_io.load_policy(path)
+    assert params["back_step"] == 0.0 and meta["converted_from"] == "controller_version 3"
+    assert default_params["back_step"] == 1.0
+    policy_io.save_policy(path, params, {})
+    again, meta4, _ = policy_io.load_policy(path)
+    assert again["back_step"] == 0.0 and "converted_from" not in meta4
+    shipped, _, _ = policy_io.load_policy(policy_io.SHIPPED)
+    assert shipped["back_step"] == 1.0

@@ -184,12 +184,15 @@ def test_cpu_replay_of_exported_policy_needs_no_jax_and_matches_mjx(cfg, tmp_pat
 
 
 def test_quick_ppo_improves_its_eval_return(tmp_path):
-    """Three segments of the --quick preset (the hand-set policy where it walks much too fast,
+    """Five segments of the --quick preset (the hand-set policy where it walks much too fast,
     0.4 and 0.6 m/s at 10 deg downhill): the deterministic evaluation return of the trained
     policy beats the untrained one (which IS the base policy: its improvement is 0) by 0.05, and
-    the speed error falls. Measured on the 2-core CPU: 3.352 -> 3.437 after 3 segments."""
+    the speed error falls. Measured on the 2-core CPU (controller_version 4, with the back
+    step): 3.352 -> 3.500, speed error 0.593 -> 0.540 after 5 segments (after 3 segments
+    3.364 with the back step, 3.437 with ``back_step`` 0: training, not the untrained
+    evaluation, differs between the two)."""
     c = ppo.default_config(quick=True)
-    c["segments"] = 3
+    c["segments"] = 5
     r = ppo.train_ppo(tmp_path / "run", config=c, seed=0, progress=False)
     rows = r["rows"]
     best = max(rows[1:], key=lambda x: x["eval_return"])

@@ -152,6 +152,25 @@ def test_basin_2x2_writes_every_key(tmp_path):
     assert png.stat().st_size > 1000
 
 
+def test_back_step_catches_a_backward_push(runner, policy):
+    """Issue 13: a 25 N s backward push early in a step at 0.65 m/s stops the pendulum before
+    mid-stance (the IP model predicts a fall). With the back step the robot lands a foot more
+    than 10 cm behind its last foothold and walks on at speed; the same policy with
+    ``back_step`` 0 (what controller_version 3 did) falls."""
+    from mjx_walk import basin, cpu
+
+    spec = basin.BasinSpec(impulses=(-25.0,), phases=(0.1,))  # 12 s episodes, as the basin
+    _, acc, _ = runner.run(policy, scenario.make(0.65, 0.0, None, "walking", 0), spec.duration)
+    t_td, step_t = basin.reference_step(acc.td_time, int(np.asarray(acc.n_td)), spec.after)
+    (scn,) = basin.scenarios(spec, t_td, step_t)
+    on, _ = cpu.replay_json(runner, policy, scn, spec.duration, policy="shipped")
+    off, _ = cpu.replay_json(runner, dict(policy, back_step=np.float64(0.0)), scn,
+                             spec.duration, policy="no back step")
+    assert off["fell"] and not on["fell"]
+    assert (np.diff(on["footholds_x"]) < -0.1).sum() >= 1
+    assert on["mean_speed"] > 0.55
+
+
 def test_ip_viability_shape():
     """The IP prediction: a small push is viable at every phase, a huge backward one early in
     the step is not (the pendulum falls back before mid-stance)."""
