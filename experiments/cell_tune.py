@@ -1,0 +1,164 @@
+"""CMA-ES on one (speed knot, slope knot) cell of the posture tables, in plain MuJoCo (CPU).
+
+The ``table`` entries (torso pitch, stance knee, swing-knee touchdown and flexion, flexion time,
+step angle, ankle bias) are bilinear over speed x slope knots, so one knot cell's values act
+only between its neighbouring knots: tuning that cell alone leaves every other grid cell as it
+is. Each candidate is scored on the grid runs and off-grid commands the cell touches (20 s, as
+the grid): accepted runs (the grid's acceptance) first, the ES fitness terms
+(:func:`mjx_walk.optim.fitness.of_runs`) to break ties. The result is kept only if it accepts
+more scored runs than the base without a new fall.
+
+    python experiments/cell_tune.py --speed 1.4 --slope 10 \\
+        --cells 1.4:10:all,1.4:5:all,1.3:7.5,1.5:7.5,1.3:2.5,1.5:2.5 \\
+        [--base checkpoints/default.npz] [--popsize 8] [--generations 12] [--sigma 1.0] \\
+        [--out experiments/results/cell_tune/v1.4_s10] [--workers 2]
+
+``--cells``: ``SPEED:SLOPE`` (walking start, seed 0) or ``SPEED:SLOPE:all`` (rest and walking,
+seeds 0-2). Writes ``OUT/result.json`` (base and best score, every generation, the best cell
+values) and, if it improved, ``OUT/policy.npz`` (the base with the tuned cell).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_walk import host, policy_io, scenario
+from mjx_walk import params as P
+from mjx_walk.metrics import acceptance
+from mjx_walk.optim import fitness as F
+
+STEP_FRACTION = 0.1  # one unit of the search = this fraction of an entry's bounds
+TABLES = tuple(k for k in P.TUNABLE if P.SPEC[k].kind == "table")
+DURATION = 20.0
+
+
+def cell_index(speed: float, slope_deg: float) -> tuple[int, int]:
+    i = P.SPEED_KNOTS.index(round(speed, 6))
+    j = P.SLOPE_KNOTS_DEG.index(round(slope_deg, 6))
+    return i, j
+
+
+def with_cell(base: dict, ij: tuple[int, int], z: np.ndarray) -> dict:
+    """``base`` with the knot cell's table values moved by ``z`` units (clipped to bounds)."""
+    lo, hi = P.bounds()
+    p = {k: np.array(v, copy=True) for k, v in base.items()}
+    for n, k in enumerate(TABLES):
+        step = STEP_FRACTION * (hi[k][ij] - lo[k][ij])
+        p[k][ij] = np.clip(base[k][ij] + z[n] * step, lo[k][ij], hi[k][ij])
+    return p
+
+
+def parse_cells(text: str) -> list:
+    out = []
+    for item in text.split(","):
+        parts = item.split(":")
+        v, s = float(parts[0]), float(parts[1])
+        every = len(parts) > 2 and parts[2] == "all"
+        for start in (("rest", "walking") if every else ("walking",)):
+            for seed in ((0, 1, 2) if every else (0,)):
+                out.append((v, s, start, seed))
+    return out
+
+
+def _init():
+    from mjx_walk import cpu
+
+    _job.runner = cpu.Runner()
+
+
+def _job(args):
+    from mjx_walk import cpu
+
+    p, (v, s, start, seed) = args
+    r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed), DURATION,
+                           policy="cell_tune")
+    keep = ("fell", "fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
+            "cadence_steps_per_s", "torque_use", "torque_chatter", "speed_cmd")
+    return dict({k: r[k] for k in keep}, accepted=bool(acceptance(r)))
+
+
+def score(pool, p: dict, cells: list) -> dict:
+    runs = pool.map(_job, [(p, c) for c in cells])
+    return {"accepted": sum(r["accepted"] for r in runs), "falls": sum(r["fell"] for r in runs),
+            "fitness": F.of_runs(runs, DURATION), "runs": runs}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--base", default="checkpoints/default.npz")
+    ap.add_argument("--speed", type=float, required=True)
+    ap.add_argument("--slope", type=float, required=True)
+    ap.add_argument("--cells", required=True)
+    ap.add_argument("--popsize", type=int, default=8)
+    ap.add_argument("--generations", type=int, default=12)
+    ap.add_argument("--sigma", type=float, default=1.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--workers", type=int, default=os.cpu_count())
+    a = ap.parse_args()
+    from evosax.algorithms import CMA_ES
+
+    base, meta, ctrl = policy_io.load_policy(a.base)
+    ij = cell_index(a.speed, a.slope)
+    cells = parse_cells(a.cells)
+    es = CMA_ES(population_size=a.popsize, solution=jnp.zeros(len(TABLES)))
+    hp = es.default_params.replace(std_init=a.sigma)
+    key = jax.random.PRNGKey(a.seed)
+    state = es.init(key, jnp.zeros(len(TABLES)), hp)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    gens = []
+    with get_context("spawn").Pool(a.workers, initializer=_init) as pool:
+        b = score(pool, base, cells)
+        best = dict(b, z=np.zeros(len(TABLES)))
+        print(f"base: {b['accepted']}/{len(cells)} accepted, {b['falls']} falls, fitness "
+              f"{b['fitness']:.3f}", flush=True)
+        for g in range(a.generations):
+            key, k_ask, k_tell = jax.random.split(key, 3)
+            z, state = es.ask(k_ask, state, hp)
+            zs = np.asarray(z, dtype=np.float64)
+            res = [score(pool, with_cell(base, ij, zi), cells) for zi in zs]
+            f = np.array([r["accepted"] + 0.2 * r["fitness"] for r in res])
+            state, _ = es.tell(k_tell, z, -jnp.asarray(f), state, hp)  # evosax minimises
+            n = int(np.argmax(f))
+            if f[n] > best["accepted"] + 0.2 * best["fitness"]:
+                best = dict(res[n], z=zs[n])
+            gens.append({"generation": g, "best_accepted": res[n]["accepted"],
+                         "best_falls": res[n]["falls"], "best_fitness": res[n]["fitness"],
+                         "wall_s": round(time.perf_counter() - t0, 1)})
+            print(f"gen {g}: best {res[n]['accepted']}/{len(cells)} accepted, "
+                  f"{res[n]['falls']} falls; so far {best['accepted']} "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    improved = best["accepted"] > b["accepted"] and best["falls"] <= b["falls"]
+    tuned = with_cell(base, ij, best["z"])
+    res = {"base": a.base, "cell": {"speed": a.speed, "slope_deg": a.slope},
+           "entries": list(TABLES), "scored": [list(c) for c in cells],
+           "machine": host.cpu_description(), "popsize": a.popsize,
+           "wall_s": round(time.perf_counter() - t0, 1),
+           "base_score": {k: b[k] for k in ("accepted", "falls", "fitness")},
+           "best_score": {k: best[k] for k in ("accepted", "falls", "fitness")},
+           "improved": improved, "generations": gens,
+           "base_values": {k: float(base[k][ij]) for k in TABLES},
+           "best_values": {k: float(tuned[k][ij]) for k in TABLES},
+           "best_runs": best["runs"]}
+    policy_io.atomic_write_text(out / "result.json", json.dumps(res, indent=1))
+    if improved:
+        policy_io.save_policy(out / "policy.npz", tuned, dict(
+            meta, note=f"{meta.get('note', '')}; cell_tune {a.speed} m/s {a.slope:+g} deg"),
+            controller=ctrl)
+    print(f"{'improved' if improved else 'not improved'}: {b['accepted']} -> "
+          f"{best['accepted']}/{len(cells)} ({res['wall_s']:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
