@@ -10,8 +10,9 @@ acts step to step, not within a period); anything larger is a fast mode the join
 unstable. Each row scales every PD rate gain (and the stance-ankle damping) of the policy by a
 factor, to show how far the gains must come down for one and two periods of delay.
 
-    python experiments/delay_modes.py [--policy checkpoints/default.npz] [--speeds 0.2,0.6,1.2,1.6,2.0]
-        [--factors 1,0.7,0.5,0.35,0.25] [--out experiments/results/delay_modes]
+    python experiments/delay_modes.py [--policy checkpoints/default.npz]
+        [--speeds 0.2,0.6,1.2,1.6,2.0] [--factors 1,0.7,0.5,0.35,0.25]
+        [--out experiments/results/delay_modes] [--write-policy F:PATH]
 
 Writes ``OUT.json`` (per speed x factor: spectral radius and fast-mode frequency for 0, 1, 2
 periods of delay, the joints that mode moves) and ``OUT.md``.
