@@ -169,6 +169,16 @@ def test_back_step_catches_a_backward_push(runner, policy):
     assert off["fell"] and not on["fell"]
     assert (np.diff(on["footholds_x"]) < -0.1).sum() >= 1
     assert on["mean_speed"] > 0.55
+    # the same controller in MJX (10 s: the replay program test_controller compiles) steps back
+    # the same way
+    from mjx_walk import rollout
+
+    _, acc_m, _ = rollout.replay(policy, scn, 10.0)
+    feet_m = np.asarray(acc_m.td_foot)[: int(acc_m.n_td)]
+    _, acc_c, _ = runner.run(policy, scn, 10.0)
+    feet_c = np.asarray(acc_c.td_foot)[: int(acc_c.n_td)]
+    assert not bool(acc_m.fell) and (np.diff(feet_m) < -0.1).sum() >= 1
+    assert abs(len(feet_m) - len(feet_c)) <= 2
 
 
 def test_ip_viability_shape():
