@@ -55,7 +55,7 @@ class CtrlState(NamedTuple):
     theta_sw: Any  # rad: current IP step-angle decision
     push: Any  # N s: current push-off decision
     foot_x: Any  # m: stance foot (ankle) position along the floor
-    back: Any = False  # bool: a back step is under way (the IP falls back behind the foot)
+    back: Any  # bool: a back step is under way (the IP falls back behind the foot)
 
 
 class Info(NamedTuple):
@@ -162,7 +162,7 @@ class Balance(NamedTuple):
     theta_sw: Any  # rad, step angle decision
     push: Any  # N s, push-off decision
     mid_done: Any  # bool, mid-stance passed (after this step)
-    back: Any = False  # bool, a back step is under way
+    back: Any  # bool, a back step is under way
 
 
 def supervise(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> Phase:

@@ -73,7 +73,7 @@ def _obs(**kw):
 def _cs(**kw):
     base = dict(stance=np.asarray(0), t_step=np.float64(0.3), steps=np.asarray(3),
                 mid_done=np.asarray(True), omega_k=np.float64(1.0), theta_sw=np.float64(0.2),
-                push=np.float64(5.0), foot_x=np.float64(-0.1))
+                push=np.float64(5.0), foot_x=np.float64(-0.1), back=np.asarray(False))
     base.update(kw)
     return controller.CtrlState(**base)
 
@@ -94,6 +94,16 @@ def test_supervisor_touchdown_rules(default_params):
     assert not bool(behind.touchdown)
     air = controller.supervise(np, p, _cs(), _obs(contact=np.array([False, False])), 0.004)
     assert bool(air.flight) and not bool(air.touchdown)
+    # during a back step a landing more than MIN_STEP behind the stance foot is a touchdown (and
+    # that stance starts past mid-stance); outside a back step, or only 5 cm behind, it is not
+    feet_back = np.array([[0.1, 0.06], [-0.05, 0.06]])
+    stepped = controller.supervise(np, p, _cs(foot_x=np.float64(0.1), back=np.asarray(True),
+                                              mid_done=np.asarray(False)),
+                                   _obs(ankle=feet_back), 0.004)
+    assert bool(stepped.touchdown) and int(stepped.stance) == 1 and stepped.foot_x == -0.05
+    assert bool(stepped.mid_done)
+    for cs in (_cs(foot_x=np.float64(0.1)), _cs(foot_x=np.float64(0.0), back=np.asarray(True))):
+        assert not bool(controller.supervise(np, p, cs, _obs(ankle=feet_back), 0.004).touchdown)
 
 
 def test_posture_and_velocity_laws_alone(default_params):
@@ -111,7 +121,7 @@ def test_posture_and_velocity_laws_alone(default_params):
     slow = controller.Balance(theta=np.float64(0.0), theta_dot=np.float64(0.3),
                               leg=np.float64(0.88), omega_k=np.float64(0.3),
                               theta_sw=np.float64(0.2), push=np.float64(0.0),
-                              mid_done=np.asarray(True))
+                              mid_done=np.asarray(True), back=np.asarray(False))
     fast = slow._replace(theta_dot=np.float64(3.0))
     t_slow = controller.velocity(np, p, _obs(), legs, slow, 1.0, 0.0, 30.0)
     t_fast = controller.velocity(np, p, _obs(), legs, fast, 1.0, 0.0, 30.0)
