@@ -1,21 +1,25 @@
-"""CMA-ES on one (speed knot, slope knot) cell of the posture tables, in plain MuJoCo (CPU).
+"""CMA-ES on one (speed knot, slope knot) cell of the posture tables, or on a whole speed knot's
+row (every table column and scheduled gain at that speed), in plain MuJoCo (CPU).
 
 The ``table`` entries (torso pitch, stance knee, swing-knee touchdown and flexion, flexion time,
 step angle, ankle bias) are bilinear over speed x slope knots, so one knot cell's values act
 only between its neighbouring knots: tuning that cell alone leaves every other grid cell as it
-is. Each candidate is scored on the grid runs and off-grid commands the cell touches (20 s, as
-the grid): accepted runs (the grid's acceptance) first, the ES fitness terms
+is. Without ``--slope`` the whole row of the speed knot is searched (its 40 values: the tables at
+every slope knot and the ``sched`` gains), which acts between the neighbouring speed knots.
+Each candidate is scored on the grid runs and off-grid commands the cell touches (20 s as the
+grid, or ``--duration``): accepted runs (the grid's acceptance) first, the ES fitness terms
 (:func:`mjx_walk.optim.fitness.of_runs`) to break ties. The result is kept only if it accepts
 more scored runs than the base without a new fall.
 
-    python experiments/cell_tune.py --speed 1.4 --slope 10 \\
+    python experiments/cell_tune.py --speed 1.4 [--slope 10] \\
         --cells 1.4:10:all,1.4:5:all,1.3:7.5,1.5:7.5,1.3:2.5,1.5:2.5 \\
         [--base checkpoints/default.npz] [--popsize 8] [--generations 12] [--sigma 1.0] \\
         [--out experiments/results/cell_tune/v1.4_s10] [--workers 2]
 
-``--cells``: ``SPEED:SLOPE`` (walking start, seed 0) or ``SPEED:SLOPE:all`` (rest and walking,
-seeds 0-2). Writes ``OUT/result.json`` (base and best score, every generation, the best cell
-values) and, if it improved, ``OUT/policy.npz`` (the base with the tuned cell).
+``--cells``: ``SPEED:SLOPE`` (walking start, seed 0), ``SPEED:SLOPE:both`` (rest and walking,
+seed 0) or ``SPEED:SLOPE:all`` (rest and walking, seeds 0-2). Writes ``OUT/result.json`` (base
+and best score, every generation, the best values; rewritten after every generation, ``complete``
+false until the last) and, if it improved, ``OUT/policy.npz`` (the base with the tuned values).
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from mjx_walk.optim import fitness as F
 
 STEP_FRACTION = 0.1  # one unit of the search = this fraction of an entry's bounds
 TABLES = tuple(k for k in P.TUNABLE if P.SPEC[k].kind == "table")
-DURATION = 20.0
+DURATION = 20.0  # s per scored run (the grid's); --duration for a cheaper search
 
 
 def cell_index(speed: float, slope_deg: float) -> tuple[int, int]:
@@ -47,11 +51,21 @@ def cell_index(speed: float, slope_deg: float) -> tuple[int, int]:
     return i, j
 
 
-def with_cell(base: dict, ij: tuple[int, int], z: np.ndarray) -> dict:
-    """``base`` with the knot cell's table values moved by ``z`` units (clipped to bounds)."""
+def slots(speed: float, slope_deg: float | None) -> list[tuple[str, tuple]]:
+    """The searched values as (entry, index): one knot cell of every table, or (``slope_deg``
+    None) the speed knot's whole row of every tunable entry."""
+    if slope_deg is not None:
+        return [(k, cell_index(speed, slope_deg)) for k in TABLES]
+    i = P.SPEED_KNOTS.index(round(speed, 6))
+    lo, _ = P.bounds()
+    return [(k, (i,) + rest) for k in P.TUNABLE for rest in np.ndindex(lo[k].shape[1:])]
+
+
+def with_cell(base: dict, where: list[tuple[str, tuple]], z: np.ndarray) -> dict:
+    """``base`` with the values at ``where`` moved by ``z`` units (clipped to bounds)."""
     lo, hi = P.bounds()
     p = {k: np.array(v, copy=True) for k, v in base.items()}
-    for n, k in enumerate(TABLES):
+    for n, (k, ij) in enumerate(where):
         step = STEP_FRACTION * (hi[k][ij] - lo[k][ij])
         p[k][ij] = np.clip(base[k][ij] + z[n] * step, lo[k][ij], hi[k][ij])
     return p
@@ -62,9 +76,11 @@ def parse_cells(text: str) -> list:
     for item in text.split(","):
         parts = item.split(":")
         v, s = float(parts[0]), float(parts[1])
-        every = len(parts) > 2 and parts[2] == "all"
-        for start in (("rest", "walking") if every else ("walking",)):
-            for seed in ((0, 1, 2) if every else (0,)):
+        mode = parts[2] if len(parts) > 2 else "walking"
+        if mode not in ("walking", "both", "all"):
+            raise SystemExit(f"--cells: unknown mode {mode!r} (walking, both or all)")
+        for start in (("walking",) if mode == "walking" else ("rest", "walking")):
+            for seed in ((0, 1, 2) if mode == "all" else (0,)):
                 out.append((v, s, start, seed))
     return out
 
@@ -78,56 +94,87 @@ def _init():
 def _job(args):
     from mjx_walk import cpu
 
-    p, (v, s, start, seed) = args
-    r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed), DURATION,
+    p, (v, s, start, seed), duration = args
+    r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed), duration,
                            policy="cell_tune")
     keep = ("fell", "fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
             "cadence_steps_per_s", "torque_use", "torque_chatter", "speed_cmd")
     return dict({k: r[k] for k in keep}, accepted=bool(acceptance(r)))
 
 
-def score(pool, p: dict, cells: list) -> dict:
-    runs = pool.map(_job, [(p, c) for c in cells])
+def score(pool, p: dict, cells: list, duration: float = DURATION) -> dict:
+    runs = pool.map(_job, [(p, c, duration) for c in cells])
     return {"accepted": sum(r["accepted"] for r in runs), "falls": sum(r["fell"] for r in runs),
-            "fitness": F.of_runs(runs, DURATION), "runs": runs}
+            "fitness": F.of_runs(runs, duration), "runs": runs}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--base", default="checkpoints/default.npz")
     ap.add_argument("--speed", type=float, required=True)
-    ap.add_argument("--slope", type=float, required=True)
+    ap.add_argument("--slope", type=float, default=None,
+                    help="slope knot (deg) of the cell; omitted: the speed knot's whole row")
     ap.add_argument("--cells", required=True)
     ap.add_argument("--popsize", type=int, default=8)
     ap.add_argument("--generations", type=int, default=12)
     ap.add_argument("--sigma", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--duration", type=float, default=DURATION, help="s per scored run")
     ap.add_argument("--out", required=True)
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     a = ap.parse_args()
     from evosax.algorithms import CMA_ES
 
     base, meta, ctrl = policy_io.load_policy(a.base)
-    ij = cell_index(a.speed, a.slope)
+    where = slots(a.speed, a.slope)
+    dim = len(where)
     cells = parse_cells(a.cells)
-    es = CMA_ES(population_size=a.popsize, solution=jnp.zeros(len(TABLES)))
+    es = CMA_ES(population_size=a.popsize, solution=jnp.zeros(dim))
     hp = es.default_params.replace(std_init=a.sigma)
     key = jax.random.PRNGKey(a.seed)
-    state = es.init(key, jnp.zeros(len(TABLES)), hp)
+    state = es.init(key, jnp.zeros(dim), hp)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     gens = []
+    names = [f"{k}{list(ij)}" for k, ij in where]
+
+    def save(b: dict, best: dict, done: bool) -> bool:
+        """Write ``result.json`` (and ``policy.npz`` if improved) now: after every generation, so
+        a stopped search keeps its best so far (``complete`` false)."""
+        improved = best["accepted"] > b["accepted"] and best["falls"] <= b["falls"]
+        tuned = with_cell(base, where, best["z"])
+        res = {"base": a.base, "cell": {"speed": a.speed, "slope_deg": a.slope},
+               "entries": names, "scored": [list(c) for c in cells],
+               "machine": host.cpu_description(), "popsize": a.popsize,
+               "duration_s": a.duration, "complete": done,
+               "wall_s": round(time.perf_counter() - t0, 1),
+               "base_score": {k: b[k] for k in ("accepted", "falls", "fitness")},
+               "best_score": {k: best[k] for k in ("accepted", "falls", "fitness")},
+               "improved": improved, "generations": gens,
+               "base_values": {n: float(base[k][ij])
+                               for n, (k, ij) in zip(names, where, strict=True)},
+               "best_values": {n: float(tuned[k][ij])
+                               for n, (k, ij) in zip(names, where, strict=True)},
+               "best_runs": best["runs"]}
+        policy_io.atomic_write_text(out / "result.json", json.dumps(res, indent=1))
+        if improved:
+            policy_io.save_policy(out / "policy.npz", tuned, dict(
+                meta, note=f"{meta.get('note', '')}; cell_tune {a.speed} m/s "
+                     + (f"{a.slope:+g} deg" if a.slope is not None else "row")),
+                controller=ctrl)
+        return improved
+
     with get_context("spawn").Pool(a.workers, initializer=_init) as pool:
-        b = score(pool, base, cells)
-        best = dict(b, z=np.zeros(len(TABLES)))
+        b = score(pool, base, cells, a.duration)
+        best = dict(b, z=np.zeros(dim))
         print(f"base: {b['accepted']}/{len(cells)} accepted, {b['falls']} falls, fitness "
               f"{b['fitness']:.3f}", flush=True)
         for g in range(a.generations):
             key, k_ask, k_tell = jax.random.split(key, 3)
             z, state = es.ask(k_ask, state, hp)
             zs = np.asarray(z, dtype=np.float64)
-            res = [score(pool, with_cell(base, ij, zi), cells) for zi in zs]
+            res = [score(pool, with_cell(base, where, zi), cells, a.duration) for zi in zs]
             f = np.array([r["accepted"] + 0.2 * r["fitness"] for r in res])
             state, _ = es.tell(k_tell, z, -jnp.asarray(f), state, hp)  # evosax minimises
             n = int(np.argmax(f))
@@ -136,29 +183,13 @@ def main() -> None:
             gens.append({"generation": g, "best_accepted": res[n]["accepted"],
                          "best_falls": res[n]["falls"], "best_fitness": res[n]["fitness"],
                          "wall_s": round(time.perf_counter() - t0, 1)})
+            save(b, best, done=False)
             print(f"gen {g}: best {res[n]['accepted']}/{len(cells)} accepted, "
                   f"{res[n]['falls']} falls; so far {best['accepted']} "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    improved = best["accepted"] > b["accepted"] and best["falls"] <= b["falls"]
-    tuned = with_cell(base, ij, best["z"])
-    res = {"base": a.base, "cell": {"speed": a.speed, "slope_deg": a.slope},
-           "entries": list(TABLES), "scored": [list(c) for c in cells],
-           "machine": host.cpu_description(), "popsize": a.popsize,
-           "wall_s": round(time.perf_counter() - t0, 1),
-           "base_score": {k: b[k] for k in ("accepted", "falls", "fitness")},
-           "best_score": {k: best[k] for k in ("accepted", "falls", "fitness")},
-           "improved": improved, "generations": gens,
-           "base_values": {k: float(base[k][ij]) for k in TABLES},
-           "best_values": {k: float(tuned[k][ij]) for k in TABLES},
-           "best_runs": best["runs"]}
-    policy_io.atomic_write_text(out / "result.json", json.dumps(res, indent=1))
-    if improved:
-        policy_io.save_policy(out / "policy.npz", tuned, dict(
-            meta, note=f"{meta.get('note', '')}; cell_tune {a.speed} m/s {a.slope:+g} deg"),
-            controller=ctrl)
+    improved = save(b, best, done=True)
     print(f"{'improved' if improved else 'not improved'}: {b['accepted']} -> "
-          f"{best['accepted']}/{len(cells)} ({res['wall_s']:.0f} s)")
-
+          f"{best['accepted']}/{len(cells)} ({time.perf_counter() - t0:.0f} s)")
 
 if __name__ == "__main__":
     main()

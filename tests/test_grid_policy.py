@@ -1,16 +1,14 @@
 """The shipped policy over the grid (issue 10, item 7): corners of the paper's grid and 0.65 m/s
 on flat ground, replayed in plain MuJoCo from rest for 10 s, meet the grid's acceptance bounds (no
-fall, speed within 10 % over the last 5 s, stance knee <= 10 deg, cadence <= 2.5 steps/s).
-
-The two 2.0 m/s corners are not here because the shipped policy does not meet them from rest:
-at -10 deg it settles 10-11 % short of the command, at +10 deg it walks at about 1.1 m/s
-(`experiments/results/grid.md`); issue 10 stays open for them."""
+fall, speed within 10 % over the last 5 s, stance knee <= 10 deg, cadence <= 2.5 steps/s): all
+four corners, 1.0 m/s at +10 deg (where the gait once shuffled) and 2.0 m/s at +5 deg."""
 
 import pytest
 
 from mjx_walk import cpu, metrics, policy_io, scenario
 
-CELLS = [(0.2, -10.0), (0.2, 10.0), (0.65, 0.0), (1.0, 10.0), (2.0, 5.0)]
+CELLS = [(0.2, -10.0), (0.2, 10.0), (0.65, 0.0), (1.0, 10.0), (2.0, -10.0), (2.0, 5.0),
+         (2.0, 10.0)]
 
 
 @pytest.fixture(scope="module")
@@ -39,3 +37,17 @@ def test_shipped_policy_60s_same_in_mjx_and_plain_mujoco(runner, shipped):
     assert abs(float(m["mean_speed"]) - float(c["mean_speed"])) <= 0.01 * float(c["mean_speed"])
     assert abs(int(m["steps"]) - int(c["steps"])) <= 2
     assert int(c["steps"]) >= 60  # it really walked the minute
+
+
+def test_shipped_policy_step_length_rises_with_speed_on_flat_ground(runner, shipped):
+    """Issue 10, item 1: on flat ground the step length rises with the commanded speed, over the
+    whole grid (0.2-2.0 m/s, walking start, seed 0; mean step length over the last 5 s of 12 s,
+    no fall). Before the 2.0 m/s flat knot's step angle was raised (0.192 -> 0.22 rad),
+    2.0 m/s stepped shorter (0.93 m) than 1.8 m/s (0.98 m) and this failed."""
+    lengths = []
+    for v in [round(0.2 * i, 1) for i in range(1, 11)]:
+        r, _ = cpu.replay_json(runner, shipped, scenario.make(v, 0.0, None, "walking", 0), 12.0,
+                               policy="shipped")
+        assert not r["fell"], v
+        lengths.append(r["mean_step_length_m"])
+    assert all(b > a for a, b in zip(lengths, lengths[1:], strict=False)), lengths
