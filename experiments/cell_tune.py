@@ -45,10 +45,12 @@ TABLES = tuple(k for k in P.TUNABLE if P.SPEC[k].kind == "table")
 DURATION = 20.0  # s per scored run (the grid's); --duration for a cheaper search
 
 
+def speed_index(speed: float) -> int:
+    return P.SPEED_KNOTS.index(round(speed, 6))
+
+
 def cell_index(speed: float, slope_deg: float) -> tuple[int, int]:
-    i = P.SPEED_KNOTS.index(round(speed, 6))
-    j = P.SLOPE_KNOTS_DEG.index(round(slope_deg, 6))
-    return i, j
+    return speed_index(speed), P.SLOPE_KNOTS_DEG.index(round(slope_deg, 6))
 
 
 def slots(speed: float, slope_deg: float | None) -> list[tuple[str, tuple]]:
@@ -56,7 +58,7 @@ def slots(speed: float, slope_deg: float | None) -> list[tuple[str, tuple]]:
     None) the speed knot's whole row of every tunable entry."""
     if slope_deg is not None:
         return [(k, cell_index(speed, slope_deg)) for k in TABLES]
-    i = P.SPEED_KNOTS.index(round(speed, 6))
+    i = speed_index(speed)
     lo, _ = P.bounds()
     return [(k, (i,) + rest) for k in P.TUNABLE for rest in np.ndindex(lo[k].shape[1:])]
 
@@ -190,6 +192,7 @@ def main() -> None:
     improved = save(b, best, done=True)
     print(f"{'improved' if improved else 'not improved'}: {b['accepted']} -> "
           f"{best['accepted']}/{len(cells)} ({time.perf_counter() - t0:.0f} s)")
+
 
 if __name__ == "__main__":
     main()

@@ -42,12 +42,13 @@ def test_shipped_policy_60s_same_in_mjx_and_plain_mujoco(runner, shipped):
 def test_shipped_policy_step_length_rises_with_speed_on_flat_ground(runner, shipped):
     """Issue 10, item 1: on flat ground the step length rises with the commanded speed, over the
     whole grid (0.2-2.0 m/s, walking start, seed 0; mean step length over the last 5 s of 12 s,
-    no fall). Before the 2.0 m/s flat knot's step angle was raised (0.192 -> 0.22 rad),
-    2.0 m/s stepped shorter (0.93 m) than 1.8 m/s (0.98 m) and this failed."""
+    every run accepted, so a gait that misses its speed cannot pass on step length). Before the
+    2.0 m/s flat knot's step angle was raised (0.192 -> 0.22 rad), 2.0 m/s stepped shorter
+    (0.93 m) than 1.8 m/s (0.98 m) and this failed."""
     lengths = []
     for v in [round(0.2 * i, 1) for i in range(1, 11)]:
         r, _ = cpu.replay_json(runner, shipped, scenario.make(v, 0.0, None, "walking", 0), 12.0,
                                policy="shipped")
-        assert not r["fell"], v
+        assert metrics.acceptance(r), (v, r["fell"], r["mean_speed"])
         lengths.append(r["mean_step_length_m"])
     assert all(b > a for a, b in zip(lengths, lengths[1:], strict=False)), lengths

@@ -175,10 +175,9 @@ def test_back_step_catches_a_backward_push(runner, policy):
 
     _, acc_m, _ = rollout.replay(policy, scn, 10.0)
     feet_m = np.asarray(acc_m.td_foot)[: int(acc_m.n_td)]
-    _, acc_c, _ = runner.run(policy, scn, 10.0)
-    feet_c = np.asarray(acc_c.td_foot)[: int(acc_c.n_td)]
+    n_cpu = int((np.asarray(on["touchdown_times_s"]) <= 10.0).sum())  # plain MuJoCo's first 10 s
     assert not bool(acc_m.fell) and (np.diff(feet_m) < -0.1).sum() >= 1
-    assert abs(len(feet_m) - len(feet_c)) <= 2
+    assert abs(len(feet_m) - n_cpu) <= 2
 
 
 def test_ip_viability_shape():
