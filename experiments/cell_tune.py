@@ -45,12 +45,8 @@ TABLES = tuple(k for k in P.TUNABLE if P.SPEC[k].kind == "table")
 DURATION = 20.0  # s per scored run (the grid's); --duration for a cheaper search
 
 
-def speed_index(speed: float) -> int:
-    return P.SPEED_KNOTS.index(round(speed, 6))
-
-
 def cell_index(speed: float, slope_deg: float) -> tuple[int, int]:
-    return speed_index(speed), P.SLOPE_KNOTS_DEG.index(round(slope_deg, 6))
+    return P.speed_index(speed), P.slope_index(slope_deg)
 
 
 def slots(speed: float, slope_deg: float | None) -> list[tuple[str, tuple]]:
@@ -58,7 +54,7 @@ def slots(speed: float, slope_deg: float | None) -> list[tuple[str, tuple]]:
     None) the speed knot's whole row of every tunable entry."""
     if slope_deg is not None:
         return [(k, cell_index(speed, slope_deg)) for k in TABLES]
-    i = speed_index(speed)
+    i = P.speed_index(speed)
     lo, _ = P.bounds()
     return [(k, (i,) + rest) for k in P.TUNABLE for rest in np.ndindex(lo[k].shape[1:])]
 

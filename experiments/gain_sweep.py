@@ -120,7 +120,7 @@ def main() -> None:
     a = ap.parse_args()
     base, meta, _ = policy_io.load_policy(a.base)
     knots = (list(range(P.NV)) if a.speeds is None else
-             [P.SPEED_KNOTS.index(round(float(v), 6)) for v in a.speeds.split(",")])
+             [P.speed_index(float(v)) for v in a.speeds.split(",")])
     lo, hi = (float(x) for x in a.delay_ms.split(":"))
     # One varied model per knot x slope x start, the same for every candidate (candidates are
     # compared on the same models); seed 1 gives it initial-state noise too.
@@ -139,7 +139,7 @@ def main() -> None:
     table, picks = summarize(runs, knots, weights, a.duration)
     chosen = {k: v.copy() for k, v in base.items()}
     for pk in picks:
-        chosen = apply(chosen, P.SPEED_KNOTS.index(pk["speed"]), COMBOS[pk["combo_index"]])
+        chosen = apply(chosen, P.speed_index(pk["speed"]), COMBOS[pk["combo_index"]])
         print(pk, flush=True)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -100,17 +100,16 @@ def main() -> None:
     knots = [(i, j) for i in range(P.NV) for j in range(P.NS)]
     if a.only_failing and a.only_failing.endswith("grid.json"):  # knots with a failing run
         runs0 = json.loads(Path(a.only_failing).read_text())["runs"]["cpu"]
-        knots = sorted({(P.SPEED_KNOTS.index(r["speed_cmd"]),
-                         P.SLOPE_KNOTS_DEG.index(r["slope_deg"])) for r in runs0
+        knots = sorted({(P.speed_index(r["speed_cmd"]),
+                         P.slope_index(r["slope_deg"])) for r in runs0
                         if r["slope_deg"] in P.SLOPE_KNOTS_DEG and not acceptance(r)})
     elif a.only_failing:
         prev = json.loads(Path(a.only_failing).read_text())["picks"]
-        knots = [(P.SPEED_KNOTS.index(pk["speed"]), P.SLOPE_KNOTS_DEG.index(pk["slope_deg"]))
+        knots = [(P.speed_index(pk["speed"]), P.slope_index(pk["slope_deg"]))
                  for pk in prev if pk["accepted"] < pk["of"]]
     if a.knots:
         try:
-            knots = [(P.SPEED_KNOTS.index(round(float(v), 6)),
-                      P.SLOPE_KNOTS_DEG.index(float(sl)))
+            knots = [(P.speed_index(float(v)), P.slope_index(float(sl)))
                      for v, sl in (kv.split(":") for kv in a.knots.split(","))]
         except ValueError:
             raise SystemExit(f"--knots: {a.knots!r} is not SPEED:SLOPE pairs on the knots "

@@ -43,6 +43,16 @@ IP_TABLE_SHAPE_V2 = (10, 32)  # controller_version <= 2: one (v_des, omega) tabl
 _FLAT = SLOPE_KNOTS_DEG.index(0.0)  # the slope knot that ip_table_value reproduces exactly
 
 
+def speed_index(speed: float) -> int:
+    """Index of the speed knot ``speed`` (m/s; rounded to 1e-6). Raises ValueError off the knots."""
+    return SPEED_KNOTS.index(round(float(speed), 6))
+
+
+def slope_index(slope_deg: float) -> int:
+    """Index of the slope knot ``slope_deg`` (deg; rounded to 1e-6). Raises ValueError off them."""
+    return SLOPE_KNOTS_DEG.index(round(float(slope_deg), 6))
+
+
 def _tent(xp, x, knots):
     """Piecewise-linear interpolation weights of ``x`` over sorted ``knots`` (new last axis),
     held constant outside; the weights sum to 1 and are one-hot at a knot."""

@@ -209,3 +209,15 @@ def test_version_3_file_loads_without_the_back_step(tmp_path, default_params):
     assert again["back_step"] == 0.0 and "converted_from" not in meta4
     shipped, _, _ = policy_io.load_policy(policy_io.SHIPPED)
     assert shipped["back_step"] == 1.0
+
+
+def test_knot_indices_round_and_refuse_off_knot_values():
+    """``params.speed_index`` / ``slope_index`` (the experiments' knot lookups): float sums land
+    on their knot, a value between knots is refused."""
+    assert P.speed_index(0.2 + 0.2) == 1  # 0.4000000000000001
+    assert P.speed_index(np.float32(1.4)) == 6
+    assert P.slope_index(-10) == 0 and P.slope_index(np.float64(10.0)) == P.NS - 1
+    with pytest.raises(ValueError):
+        P.speed_index(0.3)
+    with pytest.raises(ValueError):
+        P.slope_index(5.0)
