@@ -176,6 +176,30 @@ def _cell_table(runs: list[dict]) -> list[str]:
     return lines
 
 
+def last_stage_line(policy: str) -> str:
+    """What the policy's last ES stage was tuned under, from the config its file names."""
+    from mjx_walk import policy_io
+
+    path = policy_io.load_policy(policy)[1].get("config")
+    try:
+        cfg = json.loads((ROOT / path).read_text())
+    except (TypeError, OSError, ValueError):
+        return "- The policy was not retuned for this report (its file names no ES config)."
+    cfg = cfg.get("config", cfg)
+    forces = [float(f) for f in cfg.get("push_force", [0.0])]
+    dur, t0 = float(cfg.get("push_duration", 0.0)), float(cfg.get("push_start", 0.0))
+    pushes = [f for f in forces if f]
+    seen = (f"pushes of {', '.join(f'{f:+g} N' for f in pushes)} x {dur:g} s at {t0:g} s "
+            f"({', '.join(f'{f * dur:+g} N s' for f in pushes)}; each on one of "
+            f"{len(forces)} seeds)" if pushes else "no push")
+    var = cfg.get("variation")
+    rand = ("no model or sensing randomisation" if not var else "model and sensing "
+            "randomisation (" + ", ".join(f"{k} {v}" for k, v in var.items() if k != "seeds")
+            + ")")
+    return (f"- The policy was not retuned for this report; its last ES stage (`{path}`) saw "
+            f"{seen} and {rand}.")
+
+
 def write_report(out: Path, data: dict) -> None:
     md = ["# Robustness of the shipped policy (issue 13)", "",
           f"Policy `{data['policy']}`; machine: {data['machine']}. Regenerate with "
@@ -260,10 +284,7 @@ def write_report(out: Path, data: dict) -> None:
            "- `ip_viable` is a level-ground point-mass model with an instantaneous push at the "
            "push's midpoint, mapped onto the IP's own steady step; it ignores double support, "
            "ankle torque and a backward step, which is where it disagrees with the robot.",
-           "- The shipped policy was not retuned for this report; its last ES stage "
-           "(`experiments/results/cpu_campaign/stage4_config.json`) saw one 8 N s forward push "
-           "(40 N x 0.2 s at 4 s, every second seed), no backward push and no model or sensing "
-           "randomisation.",
+           last_stage_line(data["policy"]),
            ""]
     atomic_write_text(out / "robustness.md", "\n".join(md) + "\n")
 
