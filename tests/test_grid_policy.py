@@ -1,14 +1,15 @@
 """The shipped policy over the grid (issue 10, item 7): corners of the paper's grid and 0.65 m/s
 on flat ground, replayed in plain MuJoCo from rest for 10 s, meet the grid's acceptance bounds (no
 fall, speed within 10 % over the last 5 s, stance knee <= 10 deg, cadence <= 2.5 steps/s): all
-four corners, 1.0 m/s at +10 deg (where the gait once shuffled) and 2.0 m/s at +5 deg."""
+four corners, 1.0 m/s at +10 deg (where the gait once shuffled), 1.4 m/s at +10 deg (0.94-0.96 m/s,
+too slow, before the GPU-tuned 1.4 m/s row of 2026-12-15 d) and 2.0 m/s at +5 deg."""
 
 import pytest
 
 from mjx_walk import cpu, metrics, policy_io, scenario
 
-CELLS = [(0.2, -10.0), (0.2, 10.0), (0.65, 0.0), (1.0, 10.0), (2.0, -10.0), (2.0, 5.0),
-         (2.0, 10.0)]
+CELLS = [(0.2, -10.0), (0.2, 10.0), (0.65, 0.0), (1.0, 10.0), (1.4, 10.0), (2.0, -10.0),
+         (2.0, 5.0), (2.0, 10.0)]
 
 
 @pytest.fixture(scope="module")
