@@ -17,8 +17,9 @@ more scored runs than the base without a new fall.
         [--out experiments/results/cell_tune/v1.4_s10] [--workers 2]
 
 ``--cells``: ``SPEED:SLOPE`` (walking start, seed 0), ``SPEED:SLOPE:both`` (rest and walking,
-seed 0) or ``SPEED:SLOPE:all`` (rest and walking, seeds 0-2). Writes ``OUT/result.json`` (base
-and best score, every generation, the best values; rewritten after every generation, ``complete``
+seed 0), ``SPEED:SLOPE:all`` (rest and walking, seeds 0-2) or ``SPEED:SLOPE:seedsN`` (rest and
+walking, seeds 0..N-1; seeds past 0 start perturbed). Writes ``OUT/result.json`` (base and best
+score, every generation, the best values; rewritten after every generation, ``complete``
 false until the last) and, if it improved, ``OUT/policy.npz`` (the base with the tuned values).
 """
 
@@ -75,10 +76,13 @@ def parse_cells(text: str) -> list:
         parts = item.split(":")
         v, s = float(parts[0]), float(parts[1])
         mode = parts[2] if len(parts) > 2 else "walking"
-        if mode not in ("walking", "both", "all"):
-            raise SystemExit(f"--cells: unknown mode {mode!r} (walking, both or all)")
+        n_seeds = {"walking": 1, "both": 1, "all": 3}.get(mode)
+        if n_seeds is None and mode.startswith("seeds") and mode[5:].isdigit():
+            n_seeds = int(mode[5:])
+        if not n_seeds:
+            raise SystemExit(f"--cells: unknown mode {mode!r} (walking, both, all or seedsN)")
         for start in (("walking",) if mode == "walking" else ("rest", "walking")):
-            for seed in ((0, 1, 2) if mode == "all" else (0,)):
+            for seed in range(n_seeds):
                 out.append((v, s, start, seed))
     return out
 
