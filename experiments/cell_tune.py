@@ -9,12 +9,13 @@ every slope knot and the ``sched`` gains), which acts between the neighbouring s
 Each candidate is scored on the grid runs and off-grid commands the cell touches (20 s as the
 grid, or ``--duration``): accepted runs (the grid's acceptance) first, the ES fitness terms
 (:func:`mjx_walk.optim.fitness.of_runs`) to break ties. The result is kept only if it accepts
-more scored runs than the base without a new fall.
+more scored runs than the base without a new fall (``--no-loss``: and without losing any run the
+base accepted).
 
     python experiments/cell_tune.py --speed 1.4 [--slope 10] \\
         --cells 1.4:10:all,1.4:5:all,1.3:7.5,1.5:7.5,1.3:2.5,1.5:2.5 \\
         [--base checkpoints/default.npz] [--popsize 8] [--generations 12] [--sigma 1.0] \\
-        [--out experiments/results/cell_tune/v1.4_s10] [--workers 2]
+        [--out experiments/results/cell_tune/v1.4_s10] [--workers 2] [--no-loss]
 
 ``--cells``: ``SPEED:SLOPE`` (walking start, seed 0), ``SPEED:SLOPE:both`` (rest and walking,
 seed 0), ``SPEED:SLOPE:all`` (rest and walking, seeds 0-2) or ``SPEED:SLOPE:seedsN`` (rest and
@@ -110,6 +111,12 @@ def score(pool, p: dict, cells: list, duration: float = DURATION) -> dict:
             "fitness": F.of_runs(runs, duration), "runs": runs}
 
 
+def keeps(base: dict, cand: dict) -> bool:
+    """Every scored run the base accepted, the candidate accepts too."""
+    return all(c["accepted"] or not b["accepted"]
+               for b, c in zip(base["runs"], cand["runs"], strict=True))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--base", default="checkpoints/default.npz")
@@ -124,6 +131,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=DURATION, help="s per scored run")
     ap.add_argument("--out", required=True)
     ap.add_argument("--workers", type=int, default=os.cpu_count())
+    ap.add_argument("--no-loss", action="store_true",
+                    help="a candidate that loses a scored run the base accepted is never kept")
     a = ap.parse_args()
     from evosax.algorithms import CMA_ES
 
@@ -149,7 +158,7 @@ def main() -> None:
         res = {"base": a.base, "cell": {"speed": a.speed, "slope_deg": a.slope},
                "entries": names, "scored": [list(c) for c in cells],
                "machine": host.cpu_description(), "popsize": a.popsize,
-               "duration_s": a.duration, "complete": done,
+               "duration_s": a.duration, "no_loss": a.no_loss, "complete": done,
                "wall_s": round(time.perf_counter() - t0, 1),
                "base_score": {k: b[k] for k in ("accepted", "falls", "fitness")},
                "best_score": {k: best[k] for k in ("accepted", "falls", "fitness")},
@@ -180,8 +189,10 @@ def main() -> None:
             f = np.array([r["accepted"] + 0.2 * r["fitness"] for r in res])
             state, _ = es.tell(k_tell, z, -jnp.asarray(f), state, hp)  # evosax minimises
             n = int(np.argmax(f))
-            if f[n] > best["accepted"] + 0.2 * best["fitness"]:
-                best = dict(res[n], z=zs[n])
+            ok = [not a.no_loss or keeps(b, r) for r in res]
+            m = max((i for i in range(len(res)) if ok[i]), key=lambda i: f[i], default=None)
+            if m is not None and f[m] > best["accepted"] + 0.2 * best["fitness"]:
+                best = dict(res[m], z=zs[m])
             gens.append({"generation": g, "best_accepted": res[n]["accepted"],
                          "best_falls": res[n]["falls"], "best_fitness": res[n]["fitness"],
                          "wall_s": round(time.perf_counter() - t0, 1)})
