@@ -6,8 +6,9 @@ Four parts, each a small pure function that :func:`step` composes (:func:`superv
      (no foot on the floor) is only a flag here (``Info.flight``, summed as ``flight_time_s``):
      the controller keeps its stance assignment and laws through it, it changes no torque; a
      back step (``back_step`` on, controller_version 4) catches a pendulum that swings back
-     behind the stance foot (a backward push it cannot vault): the swing foot goes behind the
-     capture point and its landing there is a touchdown;
+     behind the stance foot (a backward push it cannot vault, or a standing start that drifts
+     backward and never steps: from rest only after ``START_BACK_T``): the swing foot goes
+     behind the capture point and its landing there is a touchdown;
   2. balance: foot placement from an IP policy (theta_sw, push p) chosen at each mid-stance from
      omega_k, and velocity control by a linear policy from the orbital error to stance-ankle torque;
   3. posture: torso pitch (held by the stance hip), stance knee, swing-knee touchdown angle, each a
@@ -41,6 +42,7 @@ COP_HEEL = 0.04  # m: behind the ankle (heel at 0.05)
 MIN_STEP = 0.08  # m: the shortest step that counts as a touchdown
 BACK_RATE = 0.05  # rad/s: the IP swinging back (theta < 0) faster than this calls a back step
 BACK_MARGIN = 0.05  # m: a back step lands this far behind the capture point
+START_BACK_T = 0.5  # s: before the first touchdown a back step is called only after this long
 BACK_HIP = 40.0  # N m: swing-hip torque limit of a back step
 
 
@@ -206,9 +208,11 @@ def balance(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, slope,
         xp, crossing, lambda: ip_decision(xp, p, theta_dot, v_des, slope, l_ip, mass),
         lambda: (cs.theta_sw, cs.push))
     # Back step: the IP swings back behind the stance foot (a backward push that it cannot vault);
-    # from the first touchdown on (a standing start on an uphill sways back before its first
-    # step), latched until the swing foot lands behind the stance foot.
-    falls_back = (p["back_step"] > 0.5) & (theta < 0.0) & (theta_dot < -BACK_RATE) & (cs.steps >= 1)
+    # from the first touchdown on, or from rest once START_BACK_T has passed without one (a
+    # standing start on an uphill sways back briefly before its first step; one nudged backward
+    # never steps at all and falls), latched until the swing foot lands behind the stance foot.
+    started = (cs.steps >= 1) | (cs.t_step > START_BACK_T)
+    falls_back = (p["back_step"] > 0.5) & (theta < 0.0) & (theta_dot < -BACK_RATE) & started
     back = ~ph.touchdown & (cs.back | falls_back)
     return Balance(theta=theta, theta_dot=theta_dot, leg=l_ip,
                    omega_k=xp.where(crossing, theta_dot, cs.omega_k), theta_sw=theta_sw,

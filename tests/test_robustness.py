@@ -180,6 +180,24 @@ def test_back_step_catches_a_backward_push(runner, policy):
     assert abs(len(feet_m) - n_cpu) <= 2
 
 
+def test_back_step_catches_a_standing_start_nudged_backward(runner, policy):
+    """A standing start whose initial state drifts backward (seed 3: -0.1 m/s along the floor
+    and a few hundredths of a radian at the joints) never takes its first step forward and fell
+    backward at 1.8 s before the back step was allowed before the first touchdown (after
+    ``START_BACK_T``): now it steps back and walks the 20 s at speed. A back step is still not
+    called in a nominal start's first sway (seed 0 from rest steps forward only)."""
+    from mjx_walk import controller, cpu
+
+    assert controller.START_BACK_T > 0.0
+    r, _ = cpu.replay_json(runner, policy, scenario.make(1.6, 0.0, None, "rest", 3), 20.0,
+                           policy="shipped")
+    assert not r["fell"] and abs(r["mean_speed"] - 1.6) <= 0.16
+    assert r["footholds_x"][0] < -0.1  # its first step lands behind the standing feet (x ~ 0)
+    r0, _ = cpu.replay_json(runner, policy, scenario.make(1.6, 0.0, None, "rest", 0), 10.0,
+                            policy="shipped")
+    assert not r0["fell"] and r0["footholds_x"][0] > 0.1 and (np.diff(r0["footholds_x"]) > 0).all()
+
+
 def test_ip_viability_shape():
     """The IP prediction: a small push is viable at every phase, a huge backward one early in
     the step is not (the pendulum falls back before mid-stance)."""
