@@ -189,8 +189,8 @@ def main() -> None:
             f = np.array([r["accepted"] + 0.2 * r["fitness"] for r in res])
             state, _ = es.tell(k_tell, z, -jnp.asarray(f), state, hp)  # evosax minimises
             n = int(np.argmax(f))
-            ok = [not a.no_loss or keeps(b, r) for r in res]
-            m = max((i for i in range(len(res)) if ok[i]), key=lambda i: f[i], default=None)
+            allowed = [i for i, r in enumerate(res) if not a.no_loss or keeps(b, r)]
+            m = max(allowed, key=lambda i: f[i], default=None)
             if m is not None and f[m] > best["accepted"] + 0.2 * best["fitness"]:
                 best = dict(res[m], z=zs[m])
             gens.append({"generation": g, "best_accepted": res[n]["accepted"],
