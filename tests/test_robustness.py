@@ -196,6 +196,12 @@ def test_back_step_catches_a_standing_start_nudged_backward(runner, policy):
     r0, _ = cpu.replay_json(runner, policy, scenario.make(1.6, 0.0, None, "rest", 0), 10.0,
                             policy="shipped")
     assert not r0["fell"] and r0["footholds_x"][0] > 0.1 and (np.diff(r0["footholds_x"]) > 0).all()
+    # the same controller in MJX (10 s: the replay program test_controller compiles) steps back
+    # first too and does not fall
+    from mjx_walk import rollout
+
+    _, acc_m, _ = rollout.replay(policy, scenario.make(1.6, 0.0, None, "rest", 3), 10.0)
+    assert not bool(acc_m.fell) and float(np.asarray(acc_m.td_foot)[0]) < -0.1
 
 
 def test_ip_viability_shape():
