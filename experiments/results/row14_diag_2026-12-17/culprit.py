@@ -4,9 +4,9 @@ plain MuJoCo."""
 import sys
 from multiprocessing import get_context
 
-import numpy as np
+from make_variants import copy_row, editable
 
-from mjx_walk import cpu, policy_io, scenario
+from mjx_walk import cpu, scenario
 from mjx_walk import params as P
 from mjx_walk.metrics import acceptance
 
@@ -16,10 +16,9 @@ SLOPES = [float(x) for x in sys.argv[5].split(",")]
 
 def job(a):
     k, s = a
-    p, _, _ = policy_io.load_policy(BASE)
-    p = {q: np.array(v) for q, v in p.items()}
+    p = editable(BASE)[0]
     if k != "none":
-        p[k][P.speed_index(DST)] = p[k][P.speed_index(SRC)]
+        copy_row(p, DST, SRC, [k])
     out, _ = cpu.replay_json(cpu.Runner(), cpu.Descriptive(p),
                              scenario.make(V, s, None, "walking", 0), 20.0, policy="x")
     return (k, s, round(out["mean_speed"], 3), out["fell"], round(out["mean_step_length_m"], 3),

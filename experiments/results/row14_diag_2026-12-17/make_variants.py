@@ -8,9 +8,21 @@ G = "experiments/results/gpu_2026-12-17"
 i12, i14, i16 = P.speed_index(1.2), P.speed_index(1.4), P.speed_index(1.6)
 
 
-def variant(src, out, edit):
+def editable(src):
+    """The parameters of policy file ``src`` as writable arrays, with its meta and controller."""
     a, meta, ctrl = policy_io.load_policy(src)
-    p = {k: np.array(v) for k, v in a.items()}
+    return {k: np.array(v) for k, v in a.items()}, meta, ctrl
+
+
+def copy_row(p, dst, src, keys=P.TUNABLE):
+    """Set the ``keys`` entries of speed knot ``dst`` (m/s) to those of knot ``src`` (in place)."""
+    for k in keys:
+        p[k][P.speed_index(dst)] = p[k][P.speed_index(src)]
+    return p
+
+
+def variant(src, out, edit):
+    p, meta, ctrl = editable(src)
     edit(p)
     policy_io.save_policy(out, p, meta, controller=ctrl)
 

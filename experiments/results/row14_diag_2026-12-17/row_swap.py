@@ -4,10 +4,9 @@ plain MuJoCo. POLICY defaults to the 2026-12-15 d policy."""
 import sys
 from multiprocessing import get_context
 
-import numpy as np
+from make_variants import copy_row, editable
 
-from mjx_walk import cpu, policy_io, scenario
-from mjx_walk import params as P
+from mjx_walk import cpu, scenario
 from mjx_walk.metrics import acceptance
 
 D_POLICY = "experiments/results/gpu_2026-12-15b/chunk3/policy.npz"
@@ -15,13 +14,9 @@ POLICY = sys.argv[1] if len(sys.argv) > 1 else D_POLICY
 
 
 def variant(name):
-    p, _, _ = policy_io.load_policy(POLICY)
-    p = {k: np.array(v) for k, v in p.items()}
-    i14, i16 = P.speed_index(1.4), P.speed_index(1.6)
+    p = editable(POLICY)[0]
     if name != "base":
-        src, dst = (i16, i14) if name == "16to14" else (i14, i16)
-        for k in P.TUNABLE:
-            p[k][dst] = p[k][src]
+        copy_row(p, *((1.4, 1.6) if name == "16to14" else (1.6, 1.4)))
     return p
 
 
