@@ -1,5 +1,6 @@
 """The evidence for the grid claim: a policy over the paper's whole grid, 20 s runs from rest and
-from a walking start, seeds 0, 1, 2, in plain MuJoCo (CPU) and in MJX; plus off-grid commands.
+from a walking start, seeds 0, 1, 2, in plain MuJoCo (CPU) and in MJX; plus every off-grid point
+of the 0.1 m/s x 2.5 deg lattice (CPU, seed 0, both starts).
 
     python experiments/grid_results.py [--policy checkpoints/default.npz]
         [--out experiments/results] [--backends cpu,mjx] [--duration 20]
@@ -25,6 +26,7 @@ from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parent.parent
+OFF_SLOPES = "-10:10:2.5"
 
 
 def run_grid(policy: str, backend: str, speeds: str, slopes: str, duration: float, start: str,
@@ -99,7 +101,10 @@ def main() -> None:
     out = Path(a.out)
     runs = {b: run_grid(a.policy, b, a.speeds, a.slopes, a.duration, "both", a.seeds)
             for b in a.backends.split(",")}
-    off = run_grid(a.policy, "cpu", "0.3:1.9:0.2", "-7.5:7.5:5", a.duration, "both", 1)
+    # Off the grid: every point of the 0.1 m/s x 2.5 deg lattice that is not a grid point (the
+    # half-way speeds at every slope, and the grid speeds at the half-way slopes), seed 0.
+    off = (run_grid(a.policy, "cpu", "0.3:1.9:0.2", OFF_SLOPES, a.duration, "both", 1)
+           + run_grid(a.policy, "cpu", a.speeds, "-7.5:7.5:5", a.duration, "both", 1))
     claims = paper_claims(a.policy)
     import jax
 
@@ -125,7 +130,8 @@ def main() -> None:
         md += [f"## {b}: {s['accepted']}/{s['runs']} runs accepted ({s['fell']} falls, "
                f"{s['within_10pct']} within 10 %)", "", table(r), ""]
     s = res["summary"]["off_grid"]
-    md += [f"## off the grid (CPU, speeds 0.3..1.9 x slopes -7.5..7.5, seed 0): "
+    md += [f"## off the grid (CPU, seed 0; speeds 0.3..1.9 x slopes {OFF_SLOPES}, and the grid "
+           "speeds x slopes -7.5..7.5): "
            f"{s['accepted']}/{s['runs']} accepted ({s['fell']} falls)", "", table(off), ""]
     atomic_write_text(out / "grid.md", "\n".join(md))
     from mjx_walk import plots
