@@ -26,7 +26,18 @@ from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parent.parent
-OFF_SLOPES = "-10:10:2.5"
+
+
+def off_grid_ranges(speeds: str, slopes: str) -> list[tuple[str, str]]:
+    """(speeds, slopes) ranges covering every point of the half-step lattice of the grid
+    ``speeds`` x ``slopes`` (START:STOP:STEP each) that is not a grid point: the half-way
+    speeds at every lattice slope, and the grid speeds at the half-way slopes."""
+    from mjx_walk.scenario import parse_range
+
+    v, s = parse_range(speeds), parse_range(slopes)
+    dv, ds = v[1] - v[0], s[1] - s[0]
+    return [(f"{v[0] + dv / 2:g}:{v[-1] - dv / 2:g}:{dv:g}", f"{s[0]:g}:{s[-1]:g}:{ds / 2:g}"),
+            (speeds, f"{s[0] + ds / 2:g}:{s[-1] - ds / 2:g}:{ds:g}")]
 
 
 def run_grid(policy: str, backend: str, speeds: str, slopes: str, duration: float, start: str,
@@ -101,10 +112,8 @@ def main() -> None:
     out = Path(a.out)
     runs = {b: run_grid(a.policy, b, a.speeds, a.slopes, a.duration, "both", a.seeds)
             for b in a.backends.split(",")}
-    # Off the grid: every point of the 0.1 m/s x 2.5 deg lattice that is not a grid point (the
-    # half-way speeds at every slope, and the grid speeds at the half-way slopes), seed 0.
-    off = (run_grid(a.policy, "cpu", "0.3:1.9:0.2", OFF_SLOPES, a.duration, "both", 1)
-           + run_grid(a.policy, "cpu", a.speeds, "-7.5:7.5:5", a.duration, "both", 1))
+    off_ranges = off_grid_ranges(a.speeds, a.slopes)
+    off = [r for v, s in off_ranges for r in run_grid(a.policy, "cpu", v, s, a.duration, "both", 1)]
     claims = paper_claims(a.policy)
     import jax
 
@@ -130,8 +139,8 @@ def main() -> None:
         md += [f"## {b}: {s['accepted']}/{s['runs']} runs accepted ({s['fell']} falls, "
                f"{s['within_10pct']} within 10 %)", "", table(r), ""]
     s = res["summary"]["off_grid"]
-    md += [f"## off the grid (CPU, seed 0; speeds 0.3..1.9 x slopes {OFF_SLOPES}, and the grid "
-           "speeds x slopes -7.5..7.5): "
+    md += ["## off the grid (CPU, seed 0; speeds x slopes "
+           + ", ".join(f"{v} x {s}" for v, s in off_ranges) + "): "
            f"{s['accepted']}/{s['runs']} accepted ({s['fell']} falls)", "", table(off), ""]
     atomic_write_text(out / "grid.md", "\n".join(md))
     from mjx_walk import plots
