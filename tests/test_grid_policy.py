@@ -6,14 +6,16 @@ too slow, before the GPU-tuned 1.4 m/s row of 2026-12-15 d) and 2.0 m/s at +5 de
 the speed knots 1.5 m/s at +2.5 and +7.5 deg (1.06 and 0.80 m/s, too slow, with the 2026-12-15 d
 policy, whose 1.4 m/s row walked short quick steps that the 1.6 m/s row's long ones did not blend
 with; the 1.4 m/s row of 2026-12-17 walks in the 1.6 m/s row's manner), and 1.3 m/s at +2.5 deg
-(0.89 m/s, too slow, before the 1.2 m/s knot's push-off phase was set late on 2026-12-17)."""
+(0.89 m/s, too slow, before the 1.2 m/s knot's push-off phase was set late on 2026-12-17), and
+0.4 m/s at -7.5 deg (0.449 m/s, 12 % fast, before the 0.4 m/s, -10 deg knot cell was tuned on
+2026-12-17)."""
 
 import pytest
 
 from mjx_walk import cpu, metrics, policy_io, scenario
 
 CELLS = [(0.2, -10.0), (0.2, 10.0), (0.65, 0.0), (1.0, 10.0), (1.4, 10.0), (2.0, -10.0),
-         (2.0, 5.0), (2.0, 10.0), (1.5, 2.5), (1.5, 7.5), (1.3, 2.5)]
+         (2.0, 5.0), (2.0, 10.0), (1.5, 2.5), (1.5, 7.5), (1.3, 2.5), (0.4, -7.5)]
 
 
 @pytest.fixture(scope="module")
