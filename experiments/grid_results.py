@@ -24,6 +24,7 @@ import numpy as np
 from mjx_walk import host, report
 from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
+from mjx_walk.scenario import parse_range
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -32,8 +33,6 @@ def off_grid_ranges(speeds: str, slopes: str) -> list[tuple[str, str]]:
     """(speeds, slopes) ranges covering every point of the half-step lattice of the grid
     ``speeds`` x ``slopes`` (START:STOP:STEP each) that is not a grid point: the half-way
     speeds at every lattice slope, and the grid speeds at the half-way slopes."""
-    from mjx_walk.scenario import parse_range
-
     v, s = parse_range(speeds), parse_range(slopes)
     dv, ds = v[1] - v[0], s[1] - s[0]
     return [(f"{v[0] + dv / 2:g}:{v[-1] - dv / 2:g}:{dv:g}", f"{s[0]:g}:{s[-1]:g}:{ds / 2:g}"),
@@ -140,7 +139,7 @@ def main() -> None:
                f"{s['within_10pct']} within 10 %)", "", table(r), ""]
     s = res["summary"]["off_grid"]
     md += ["## off the grid (CPU, seed 0; speeds x slopes "
-           + ", ".join(f"{v} x {s}" for v, s in off_ranges) + "): "
+           + ", ".join(f"{sp} x {sl}" for sp, sl in off_ranges) + "): "
            f"{s['accepted']}/{s['runs']} accepted ({s['fell']} falls)", "", table(off), ""]
     atomic_write_text(out / "grid.md", "\n".join(md))
     from mjx_walk import plots
