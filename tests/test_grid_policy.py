@@ -59,3 +59,13 @@ def test_shipped_policy_step_length_rises_with_speed_on_flat_ground(runner, ship
         assert metrics.acceptance(r), (v, r["fell"], r["mean_speed"])
         lengths.append(r["mean_step_length_m"])
     assert all(b > a for a, b in zip(lengths, lengths[1:], strict=False)), lengths
+
+
+def test_shipped_policy_walks_2ms_uphill_20s_from_a_perturbed_walking_start(runner, shipped):
+    """2.0 m/s at +10 deg, walking start, seed 6 (its initial-state perturbation), 20 s: accepted.
+    The (g) policy, before the 2.0 m/s, +10 deg knot cell was tuned with seeds 0-9 on
+    2026-12-17 (``experiments/results/cell_tune/v2.0_s10_g/``), fell here at 18.6 s."""
+    r, _ = cpu.replay_json(runner, shipped, scenario.make(2.0, 10.0, None, "walking", 6), 20.0,
+                           policy="shipped")
+    assert metrics.acceptance(r), {k: r[k] for k in (
+        "fell", "fall_time_s", "mean_speed", "mean_stance_knee_deg", "cadence_steps_per_s")}
