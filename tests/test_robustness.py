@@ -358,3 +358,20 @@ def test_es_variation_draws_only_the_named_seeds_within_range():
 def test_es_variation_spec_rejects_bad_values(spec, msg):
     with pytest.raises(ValueError, match=msg):
         variation.validate_sample_spec(spec, 4)
+
+
+def test_robust_es_policy_walks_8ms_delay_where_the_shipped_one_falls(runner, policy):
+    """Issue 13, item 2: the CPU robust_regions ES of 2026-12-17
+    (``experiments/results/robust_cpu_2026-12-17/``: its 0.6 and 1.2 m/s rows retuned under the
+    varied models from the shipped gains at kp x0.4, kd x0.3) walks 0.6 m/s on flat ground with
+    an 8 ms actuation delay for 10 s, accepted as on the grid; the shipped policy falls there."""
+    from mjx_walk import cpu, metrics
+
+    scn = scenario.make(0.6, 0.0, None, "walking", 0, delay_ms=8.0)
+    robust = load_policy("experiments/results/robust_cpu_2026-12-17/policy.npz")[0]
+    r, _ = cpu.replay_json(runner, robust, scn, 10.0, policy="robust")
+    assert metrics.acceptance(r), {k: r[k] for k in ("fell", "fall_time_s", "mean_speed",
+                                                     "mean_stance_knee_deg",
+                                                     "cadence_steps_per_s")}
+    s, _ = cpu.replay_json(runner, policy, scn, 10.0, policy="shipped")
+    assert s["fell"] and s["delay_ms"] == 8.0
