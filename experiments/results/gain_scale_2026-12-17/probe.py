@@ -12,7 +12,8 @@ with numpy seed 0). A run counts as accepted by the grid's acceptance
 VARIANT: ``base`` or ``+``-joined edits ``ENTRY:I:F`` (column I of the (knots, 2) gain ENTRY times
 F: 0 = stiffness kp, 1 = damping kd) or ``ENTRY:mul:F`` (the whole entry times F). Appends one
 JSON line per (variant, condition) to ``runs.jsonl`` here; ``probe.py --table`` prints them as
-the table of ``README.md`` (accepted / no fall, of 50). The policy is
+the table of ``README.md`` (accepted / no fall, of 50); ``probe.py --write-base KP KD OUT.npz``
+writes the scaled policy (:func:`write_base`). The policy is
 ``checkpoints/default.npz`` or the file named by the environment variable ``POLICY``.
 """
 
@@ -28,6 +29,7 @@ OUT = Path(__file__).parent
 CELLS = [(v, s) for v in np.round(np.arange(0.2, 2.01, 0.2), 2) for s in (-10., -5., 0., 5., 10.)]
 DUR = 10.0
 POLICY = os.environ.get('POLICY', 'checkpoints/default.npz')
+GROUPS = ('torso_pd', 'swing_hip_pd', 'knee_pd', 'swing_knee_pd', 'ankle_pd')
 _S = {}
 
 
@@ -61,17 +63,11 @@ def work(a):
         _S['r'] = cpu.Runner()
         _S['p'] = load_policy(POLICY)[0]
     v, s = CELLS[n]
-    out, _, _ = _S['r'].run(variant(_S['p'], name), scenario_of(v, s, cond, n), DUR)
-    out['speed_cmd'] = v
-
-    def f(x):
-        return None if x is None else float(x)
-    return dict(speed=float(v), slope_deg=float(s), fell=bool(out['fell']),
-                fall_time_s=f(out.get('fall_time_s')), mean_speed=f(out.get('mean_speed')),
-                accepted=metrics.acceptance(out), knee_deg=f(out.get('mean_stance_knee_deg')))
-
-
-GROUPS = ('torso_pd', 'swing_hip_pd', 'knee_pd', 'swing_knee_pd', 'ankle_pd')
+    out, _ = cpu.replay_json(_S['r'], variant(_S['p'], name), scenario_of(v, s, cond, n), DUR,
+                             policy=POLICY)
+    return dict(speed=float(v), slope_deg=float(s), fell=out['fell'],
+                fall_time_s=out['fall_time_s'], mean_speed=out['mean_speed'],
+                accepted=metrics.acceptance(out), knee_deg=out['mean_stance_knee_deg'])
 
 
 def label(name: str) -> str:
@@ -85,6 +81,23 @@ def label(name: str) -> str:
         if len(kp) == 1 and len(kd) == 1:
             return f'all five PD groups kp x{kp.pop()}, kd x{kd.pop()}'
     return f'`{name}`'
+
+
+def write_base(kp: float, kd: float, path: str) -> None:
+    """Write the policy with kp x ``kp``, kd x ``kd`` on all five PD groups (:func:`variant`),
+    clipped to the parameter bounds, as a policy file (``base_kp0.4_kd0.3.npz``: 0.4 0.3)."""
+    from mjx_walk import params as P
+    from mjx_walk import policy_io
+    p, m, _ = policy_io.load_policy(POLICY)
+    lo, hi = P.bounds()
+    name = '+'.join(f'{g}:{i}:{f}' for g in GROUPS for i, f in ((0, kp), (1, kd)))
+    q = {k: np.clip(v, lo[k], hi[k]) if k in GROUPS else v for k, v in variant(p, name).items()}
+    meta = {'note': f'{POLICY} with every joint PD group ({", ".join(GROUPS)}) at kp x{kp:g}, '
+                    f'kd x{kd:g}, clipped to the parameter bounds; a base for a delay-robust ES '
+                    '(issue 13), not a shipped policy',
+            'machine': '2-core Intel Xeon CPU (scaled by probe.py --write-base)',
+            'base': f"{POLICY} (h), created {m['created']}"}
+    policy_io.save_policy(path, q, meta)
 
 
 def table() -> str:
@@ -107,6 +120,9 @@ def table() -> str:
 if __name__ == '__main__':
     if sys.argv[1:] == ['--table']:
         print(table())
+        sys.exit(0)
+    if sys.argv[1:2] == ['--write-base']:
+        write_base(float(sys.argv[2]), float(sys.argv[3]), sys.argv[4])
         sys.exit(0)
     pool = get_context('spawn').Pool(2)
     for name in sys.argv[2:]:
