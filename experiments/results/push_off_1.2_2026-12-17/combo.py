@@ -1,4 +1,5 @@
-"""Edits ENTRY:KNOT:VALUE (joined by +) of a policy, walked at SPEEDS x 9 slopes (README.md).
+"""Edits ENTRY:KNOT:VALUE (joined by +; VALUE ``@K``: knot K's value) of a policy, walked at
+SPEEDS x 9 slopes (README.md); ``variant`` and ``work`` also serve ``swap.py``.
 POLICY=path (default checkpoints/default.npz); the committed output used the (h) policy:
 git show d73ebfc:checkpoints/default.npz."""
 
@@ -22,32 +23,33 @@ def variant(p, name):
     if name != "base":
         for part in name.split("+"):
             k, i, x = part.split(":")
-            q[k][int(i)] = float(x)
+            q[k][int(i)] = q[k][int(x[1:])] if x.startswith("@") else float(x)
     return q
 
 
 def work(a):
+    """(variant name, (speed, slope_deg, start)) -> (mean speed, fell, accepted), 20 s."""
     from mjx_walk import cpu, metrics, scenario
     from mjx_walk.policy_io import load_policy
 
-    name, n = a
+    name, (v, s, st) = a
     if not _S:
         _S["r"] = cpu.Runner()
         _S["p"] = load_policy(POLICY)[0]
-    v, s, st = CELLS[n]
     out, _ = cpu.replay_json(
         _S["r"], variant(_S["p"], name), scenario.make(v, s, start=st), 20.0, policy=POLICY
     )
-    return name, n, out["mean_speed"], out["fell"], metrics.acceptance(out)
+    return out["mean_speed"], out["fell"], metrics.acceptance(out)
 
 
 if __name__ == "__main__":
     names = sys.argv[1].split(",")
     jobs = [(nm, n) for nm in names for n in range(len(CELLS))]
     with get_context("spawn").Pool(2) as pool:
-        res = pool.map(work, jobs)
+        out = pool.map(work, [(nm, CELLS[n]) for nm, n in jobs])
+    res = [(nm, n, *o) for (nm, n), o in zip(jobs, out, strict=True)]
     for nm in names:
-        rs = sorted([r for r in res if r[0] == nm], key=lambda r: r[1])
+        rs = [r for r in res if r[0] == nm]
         print(nm, sum(r[4] for r in rs), "/", len(rs))
         for v in SP:
             print(
