@@ -43,7 +43,8 @@ from mjx_walk.metrics import acceptance
 from mjx_walk.optim import fitness as F
 
 STEP_FRACTION = 0.1  # one unit of the search = this fraction of an entry's bounds
-TABLES = tuple(k for k in P.TUNABLE if P.SPEC[k].kind == "table")
+# the entries over speed x slope knots: the posture tables and (controller_version 5) po_gain
+TABLES = tuple(k for k in P.TUNABLE if P.SPEC[k].kind in ("table", "slope_sched"))
 DURATION = 20.0  # s per scored run (the grid's); --duration for a cheaper search
 
 

@@ -11,6 +11,12 @@ its own and tuning one speed cannot spoil another.
   bilinear in between, held constant beyond the outermost knots.
 * ``sched`` entries (balance and joint-level gains): shape ``(NV,) + shape``, scheduled over
   :data:`SPEED_KNOTS`, piecewise-linear in speed.
+* ``slope_sched`` entries (the push-off gain and phase ``po_gain``, ``po_phase``,
+  controller_version 5): a ``sched``
+  entry with a slope axis, shape ``(NV, NS) + shape`` over speed x slope knots, bilinear like a
+  ``table`` but written as the level-ground column plus slope-weighted differences to it
+  (:func:`slope_sched_value`), so that a value constant over slopes (a converted version-4 file,
+  :func:`from_version4`) gives the old scheduled value bit for bit on any slope.
 * ``ip_table`` entries (the learned IP foot-placement tables ``ip_theta_table``,
   ``ip_push_table``): shape :data:`IP_TABLE_SHAPE` = (v_des grid, slope knots, omega grid);
   :func:`at_command` blends the slope axis with the same tent weights in slope as the ``table``
@@ -116,6 +122,15 @@ def sched_value(xp, wv, gain):
     return (wv.reshape((-1,) + (1,) * (gain.ndim - 1)) * gain).sum(0)
 
 
+def slope_sched_value(xp, wv, ws, gain):
+    """Value of a ``slope_sched`` entry ``(NV, NS) + shape`` at speed weights ``wv`` (NV,) and
+    slope weights ``ws`` (NS,): the level-ground column's scheduled value plus the slope-weighted
+    differences of the other columns to it (bilinear; exact for a slope-constant entry)."""
+    flat = gain[:, _FLAT]
+    ws_b = ws.reshape((1, -1) + (1,) * (gain.ndim - 2))
+    return sched_value(xp, wv, flat) + sched_value(xp, wv, (ws_b * (gain - flat[:, None])).sum(1))
+
+
 def legacy_features(xp, v, sigma):
     """Format-1 policy features ``[1, v, sigma, v^2, v sigma]`` (v in m/s, sigma in rad)."""
     one = xp.ones_like(v)
@@ -132,10 +147,10 @@ class Entry:
     """One named parameter: default value, elementwise bounds, kind, documentation.
 
     ``kind``: ``table`` (NV, NS) over speed x slope knots, ``sched`` (NV,) + shape over speed
-    knots, ``ip_table`` (:data:`IP_TABLE_SHAPE`, slope-blended, not searched), ``fixed`` (not
-    searched by ES). ``legacy``: the format-1 default (polynomial coefficients for tables, the
-    scalar for sched entries, one (v_des, omega) table for ip tables), from which the default
-    is built.
+    knots, ``slope_sched`` (NV, NS) + shape over speed x slope knots, ``ip_table``
+    (:data:`IP_TABLE_SHAPE`, slope-blended, not searched), ``fixed`` (not searched by ES).
+    ``legacy``: the format-1 default (polynomial coefficients for tables, the scalar for sched
+    entries, one (v_des, omega) table for ip tables), from which the default is built.
     """
 
     legacy: tuple | float
@@ -157,7 +172,8 @@ class Entry:
 
 def _knotwise(e: Entry, b) -> np.ndarray:
     b = np.asarray(b, dtype=np.float64)
-    return b if e.kind != "sched" else np.broadcast_to(b, (NV,) + b.shape)
+    lead = {"sched": (NV,), "slope_sched": (NV, NS)}.get(e.kind, ())
+    return np.broadcast_to(b, lead + b.shape)
 
 
 def from_legacy_value(e: Entry, old: np.ndarray) -> np.ndarray:
@@ -166,8 +182,8 @@ def from_legacy_value(e: Entry, old: np.ndarray) -> np.ndarray:
     if e.kind == "table":
         v, s = _knot_grid()
         return (legacy_features(np, v, s) * old).sum(-1)
-    if e.kind == "sched":
-        return np.broadcast_to(old, (NV,) + old.shape).copy()
+    if e.kind in ("sched", "slope_sched"):
+        return _knotwise(e, old).copy()
     if e.kind == "ip_table":
         return ip_tables_by_slope([old] * NS)
     return old
@@ -202,8 +218,12 @@ SPEC: dict[str, Entry] = {
     # --- balance: velocity control (linear policy on the orbital-state error) -----------------
     "vel_gain": Entry((60.0, 20.0), (0.0, 0.0), (600.0, 300.0),
                       doc="ankle torque per orbital error [dE (J/kg), dL (m^2/s)], N m"),
-    "po_gain": Entry(4.0, 0.0, 20.0, doc="push-off ankle torque per unit impulse, N m/(N s)"),
-    "po_phase": Entry(0.75, 0.3, 1.2, doc="push-off starts at this fraction of theta_sw"),
+    "po_gain": Entry(4.0, 0.0, 20.0, "slope_sched",
+                     doc="push-off ankle torque per unit impulse, N m/(N s), over speed x slope "
+                         "(controller_version 5; a per-speed schedule before)"),
+    "po_phase": Entry(0.75, 0.3, 1.2, "slope_sched",
+                      doc="push-off starts at this fraction of theta_sw, over speed x slope "
+                          "(controller_version 5; a per-speed schedule before)"),
     # --- joint PD gains ---------------------------------------------------------------------
     "torso_pd": Entry((900.0, 90.0), (100.0, 10.0), (3000.0, 400.0), doc="N m/rad, N m s/rad"),
     "swing_hip_pd": Entry((800.0, 60.0), (50.0, 2.0), (2000.0, 200.0), doc="N m/rad, N m s/rad"),
@@ -232,6 +252,19 @@ def from_version2(old: dict[str, Any]) -> dict[str, np.ndarray]:
     return {k: ip_tables_by_slope([old[k]] * NS)
             if k in SPEC and SPEC[k].kind == "ip_table" and np.shape(old[k]) == IP_TABLE_SHAPE_V2
             else old[k] for k in old}
+
+
+def from_version4(old: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A version-5 parameter dict from a version 2-4 one: the ``slope_sched`` entries of shape
+    ``(NV,) + shape`` (no slope axis) repeated on every slope knot, the rest as is (same
+    behaviour: :func:`slope_sched_value` of a slope-constant entry is the scheduled value)."""
+    sh = shapes()
+    out = dict(old)
+    for k, e in SPEC.items():
+        if e.kind == "slope_sched" and k in old and np.ndim(old[k]) == len(sh[k]) - 1:
+            a = np.asarray(old[k], dtype=np.float64)
+            out[k] = np.repeat(a[:, None], NS, axis=1)
+    return out
 
 
 def legacy_shapes() -> dict[str, tuple[int, ...]]:
@@ -329,9 +362,10 @@ def check(params: dict[str, Any]) -> list[str]:
 
 def at_command(xp, params: dict[str, Any], v, sigma) -> dict[str, Any]:
     """The parameter values in force at the command ``(v m/s, sigma rad)``: ``table`` entries
-    become scalars, ``sched`` entries their per-knot shape, ``ip_table`` entries the (10, 32)
-    (v_des, omega) tables of :mod:`mjx_walk.ip_policy` at slope ``sigma`` (the same tent weights
-    in slope as the ``table`` entries), ``fixed`` entries pass through."""
+    become scalars, ``sched`` and ``slope_sched`` entries their per-knot shape, ``ip_table``
+    entries the (10, 32) (v_des, omega) tables of :mod:`mjx_walk.ip_policy` at slope ``sigma``
+    (the same tent weights in slope as the ``table`` entries), ``fixed`` entries pass
+    through."""
     phi = features(xp, v, sigma)
     wv = speed_weights(xp, v)
     ws = slope_weights(xp, sigma)
@@ -340,5 +374,6 @@ def at_command(xp, params: dict[str, Any], v, sigma) -> dict[str, Any]:
         kind = SPEC[k].kind
         out[k] = (table_value(xp, phi, a) if kind == "table"
                   else sched_value(xp, wv, a) if kind == "sched"
+                  else slope_sched_value(xp, wv, ws, a) if kind == "slope_sched"
                   else ip_table_value(xp, ws, a) if kind == "ip_table" else a)
     return out

@@ -12,6 +12,11 @@ Version 3: the learned IP foot-placement tables have a slope axis (v_des x slope
 with their (v_des, omega) tables repeated on every slope knot
 (:func:`mjx_walk.params.from_version2`: the same behaviour), and say so in
 ``meta["converted_from"]``.
+Version 5: the push-off gain and phase ``po_gain``, ``po_phase`` have a slope axis (speed x
+slope knots, kind ``slope_sched`` of :mod:`mjx_walk.params`), so uphill cells can push off
+harder than level ground; files of versions 1-4 load with their per-speed values on every
+slope knot
+(:func:`mjx_walk.params.from_version4`: the same behaviour, bit for bit).
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
@@ -38,11 +43,13 @@ FORMAT = "mjx_walk.policy/1"
 FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for one day
 # Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
 # (tables over knots), the geometric fall check. 3: IP foot-placement tables with a slope axis.
-# 4: the back step (parameter ``back_step``). Files without the key are version 1.
-CONTROLLER_VERSION = 4
+# 4: the back step (parameter ``back_step``). 5: push-off over speed x slope knots.
+# Files without the key are version 1.
+CONTROLLER_VERSION = 5
 # converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis),
-# versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged)
-RUNNABLE_VERSIONS = (1, 2, 3, 4)
+# versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged), versions 2-4
+# ``po_gain`` and ``po_phase`` on every slope knot (version 1's scalars: on every knot)
+RUNNABLE_VERSIONS = (1, 2, 3, 4, 5)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -147,6 +154,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
     elif ver == 2:
         data = P.from_version2(data)
         meta = dict(meta, converted_from="controller_version 2")
+    if 2 <= ver < 5:
+        data = P.from_version4(data)
+        meta.setdefault("converted_from", f"controller_version {ver}")
     if ver < 4 and "back_step" not in data:
         data["back_step"] = np.float64(0.0)
         meta.setdefault("converted_from", f"controller_version {ver}")

@@ -131,7 +131,7 @@ def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
     # re-saved, it is a current-version file and loads unconverted
     policy_io.save_policy(path, params, meta)
     again, meta3, _ = policy_io.load_policy(path)
-    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 4
+    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 5
     assert "converted_from" not in meta3
     np.testing.assert_array_equal(again["ip_theta_table"], params["ip_theta_table"])
     shipped, meta_s, _ = policy_io.load_policy(policy_io.SHIPPED)  # written by this version
@@ -221,3 +221,39 @@ def test_knot_indices_round_and_refuse_off_knot_values():
         P.speed_index(0.3)
     with pytest.raises(ValueError):
         P.slope_index(5.0)
+
+
+def test_version_4_push_off_gain_loads_with_a_slope_axis(tmp_path, default_params):
+    """A version-4 file's per-speed ``po_gain`` (NV,) loads as (NV, NS), the same on every slope
+    knot, and the controller reads bit for bit the old scheduled gain on any command (numpy and
+    jax); a version-5 gain that differs by slope is bilinear: the level column on level ground,
+    the mean of the 0 and +10 deg columns at +5 deg, the +10 column beyond +10 deg."""
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(4)
+    g4 = rng.uniform(0.0, 8.0, P.NV)
+    path = tmp_path / "v4.npz"
+    _write(path, dict(_good(default_params), po_gain=g4,
+                      meta_json=np.array(json.dumps({"controller_version": 4}))))
+    params, meta, _ = policy_io.load_policy(path)
+    assert meta["converted_from"] == "controller_version 4"
+    assert params["po_gain"].shape == (P.NV, P.NS)
+    for xp in (np, jnp):
+        for v, deg in [(0.2, 0.0), (0.9, -7.3), (1.3, 5.0), (1.3, 7.5), (2.0, 12.0), (1.1, 2.5)]:
+            c = (xp.asarray(v), xp.asarray(np.deg2rad(deg)))
+            old = P.sched_value(xp, P.speed_weights(xp, c[0]), xp.asarray(g4))
+            assert P.at_command(xp, params, *c)["po_gain"] == old  # bit-exact
+    g5 = rng.uniform(0.0, 8.0, (P.NV, P.NS))
+    p5 = dict(params, po_gain=g5)
+
+    def at(v, deg):
+        return float(P.at_command(np, p5, np.float64(v), np.float64(np.deg2rad(deg)))["po_gain"])
+
+    assert at(1.2, 0.0) == g5[5, 1]
+    assert at(1.2, 5.0) == pytest.approx(0.5 * (g5[5, 1] + g5[5, 2]), abs=1e-12)
+    assert at(1.3, -10.0) == pytest.approx(0.5 * (g5[5, 0] + g5[6, 0]), abs=1e-12)
+    assert at(1.2, 14.0) == pytest.approx(g5[5, 2], abs=1e-12)
+    policy_io.save_policy(path, p5, {})
+    again, meta5, _ = policy_io.load_policy(path)
+    assert "converted_from" not in meta5
+    np.testing.assert_array_equal(again["po_gain"], g5)
