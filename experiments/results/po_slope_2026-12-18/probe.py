@@ -1,0 +1,51 @@
+"""Edits ENTRY:I:J:VALUE (joined by +; I the speed knot, J the slope knot) of POLICY (default
+candidate.npz here), walked at 1.3 m/s x +2.5..+10 deg (walking start, seed 0, 20 s, plain
+MuJoCo): ``python probe.py VARIANT[,VARIANT...]`` (``base``: the policy as it is)."""
+
+import os
+import sys
+from multiprocessing import get_context
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+POLICY = os.environ.get("POLICY", os.path.join(HERE, "candidate.npz"))
+CELLS = [(1.3, s, "walking") for s in (2.5, 5, 7.5, 10)]
+_S = {}
+
+
+def variant(p, name):
+    q = {k: np.array(v, dtype=np.float64) for k, v in p.items()}
+    if name != "base":
+        for part in name.split("+"):
+            k, i, j, x = part.split(":")
+            q[k][int(i), int(j)] = float(x)
+    return q
+
+
+def work(a):
+    from mjx_walk import cpu, metrics, scenario
+    from mjx_walk.policy_io import load_policy
+
+    name, (v, s, st) = a
+    if not _S:
+        _S["r"] = cpu.Runner()
+        _S["p"] = load_policy(POLICY)[0]
+    out, _ = cpu.replay_json(
+        _S["r"], variant(_S["p"], name), scenario.make(v, s, start=st), 20.0, policy=POLICY
+    )
+    return out["mean_speed"], out["fell"], metrics.acceptance(out), out["cadence_steps_per_s"]
+
+
+if __name__ == "__main__":
+    names = sys.argv[1].split(",")
+    jobs = [(nm, c) for nm in names for c in CELLS]
+    with get_context("spawn").Pool(2) as pool:
+        out = pool.map(work, jobs)
+    for nm in names:
+        rs = [(c, o) for (n, c), o in zip(jobs, out, strict=True) if n == nm]
+        cells = " ".join(
+            f"{c[1]:+g}:{o[0]:.2f}/{o[3]:.1f}{'F' if o[1] else ''}{'*' if o[2] else ''}"
+            for c, o in rs
+        )
+        print(f"{nm} {sum(o[2] for _, o in rs)}/{len(rs)}  {cells}", flush=True)

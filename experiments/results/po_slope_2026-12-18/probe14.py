@@ -1,0 +1,52 @@
+"""The 1.4 m/s, +10 deg knot's ``po_gain`` of the shipped (i) policy set to G (``probe14.py
+G[,G...]``): 1.3 m/s at +2.5..+10 deg (seed 0, rest and walking), 1.4 m/s at +10 deg from rest
+with seeds 0-9 and at +5 deg from rest with seeds 7-9; 20 s, plain MuJoCo (output probe14.txt)."""
+
+import os
+import sys
+from multiprocessing import get_context
+
+import numpy as np
+
+CELLS = (
+    [(1.3, s, st, 0) for s in (2.5, 5, 7.5, 10) for st in ("rest", "walking")]
+    + [(1.4, 10.0, "rest", k) for k in range(10)]
+    + [(1.4, 5.0, "rest", k) for k in (7, 8, 9)]
+)
+_S = {}
+POLICY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "candidate.npz")  # = (i)
+
+
+def work(a):
+    from mjx_walk import cpu, metrics, scenario
+    from mjx_walk.policy_io import load_policy
+
+    g, (v, s, st, seed) = a
+    if not _S:
+        _S["r"] = cpu.Runner()
+        _S["p"] = load_policy(POLICY)[0]
+    q = {k: np.array(x) for k, x in _S["p"].items()}
+    q["po_gain"][6, 2] = g
+    out, _ = cpu.replay_json(_S["r"], q, scenario.make(v, s, None, st, seed), 20.0, policy="x")
+    return out["mean_speed"], out["fell"], metrics.acceptance(out)
+
+
+if __name__ == "__main__":
+    gs = [float(x) for x in sys.argv[1].split(",")]
+    jobs = [(g, c) for g in gs for c in CELLS]
+    with get_context("spawn").Pool(2) as pool:
+        out = pool.map(work, jobs)
+    for g in gs:
+        rs = [(c, o) for (gg, c), o in zip(jobs, out, strict=True) if gg == g]
+        print(
+            g,
+            sum(o[2] for _, o in rs),
+            "/",
+            len(rs),
+            " ".join(
+                f"{c[0]}/{c[1]:+g}{c[2][0]}{c[3]}:{o[0]:.2f}"
+                f"{'F' if o[1] else ''}{'*' if o[2] else ''}"
+                for c, o in rs
+            ),
+            flush=True,
+        )
