@@ -7,9 +7,11 @@ POLICY= (default (h))."""
 
 import os
 import sys
-from multiprocessing import get_context
 
 import numpy as np
+from walk import walk
+
+from mjx_walk.policy_io import load_policy
 
 POLICY = os.environ.get("POLICY", "checkpoints/default.npz")
 SL = (2.5, 5, 7.5, 10)
@@ -19,7 +21,6 @@ CELLS = (
     + ([(1.3, s, "rest") for s in SL] if 1.3 in SP else [])
     + ([(1.2, s, "rest") for s in (5, 10)] if 1.2 in SP else [])
 )
-_S = {}
 
 
 def variant(p, name, slope):
@@ -37,25 +38,14 @@ def variant(p, name, slope):
     return q
 
 
-def work(a):
-    from mjx_walk import cpu, metrics, scenario
-    from mjx_walk.policy_io import load_policy
-
-    name, (v, s, st) = a
-    if not _S:
-        _S["r"] = cpu.Runner()
-        _S["p"] = load_policy(POLICY)[0]
-    out, _ = cpu.replay_json(
-        _S["r"], variant(_S["p"], name, s), scenario.make(v, s, start=st), 20.0, policy=POLICY
-    )
-    return out["mean_speed"], out["fell"], metrics.acceptance(out)
-
-
 if __name__ == "__main__":
     names = sys.argv[1].split(",")
+    p = load_policy(POLICY)[0]
     jobs = [(nm, c) for nm in names for c in CELLS]
-    with get_context("spawn").Pool(2) as pool:
-        out = pool.map(work, jobs)
+    out = [
+        (r["mean_speed"], r["fell"], r["accepted"])
+        for r in walk([(variant(p, nm, c[1]), *c, 0) for nm, c in jobs])
+    ]
     for nm in names:
         rs = [(c, o) for (n, c), o in zip(jobs, out, strict=True) if n == nm]
         print(nm, sum(o[2] for _, o in rs), "/", len(rs))

@@ -4,14 +4,15 @@ MuJoCo): ``python probe.py VARIANT[,VARIANT...]`` (``base``: the policy as it is
 
 import os
 import sys
-from multiprocessing import get_context
 
 import numpy as np
+from walk import walk
+
+from mjx_walk.policy_io import load_policy
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 POLICY = os.environ.get("POLICY", os.path.join(HERE, "candidate.npz"))
 CELLS = [(1.3, s, "walking") for s in (2.5, 5, 7.5, 10)]
-_S = {}
 
 
 def variant(p, name):
@@ -23,25 +24,14 @@ def variant(p, name):
     return q
 
 
-def work(a):
-    from mjx_walk import cpu, metrics, scenario
-    from mjx_walk.policy_io import load_policy
-
-    name, (v, s, st) = a
-    if not _S:
-        _S["r"] = cpu.Runner()
-        _S["p"] = load_policy(POLICY)[0]
-    out, _ = cpu.replay_json(
-        _S["r"], variant(_S["p"], name), scenario.make(v, s, start=st), 20.0, policy=POLICY
-    )
-    return out["mean_speed"], out["fell"], metrics.acceptance(out), out["cadence_steps_per_s"]
-
-
 if __name__ == "__main__":
     names = sys.argv[1].split(",")
+    p = load_policy(POLICY)[0]
     jobs = [(nm, c) for nm in names for c in CELLS]
-    with get_context("spawn").Pool(2) as pool:
-        out = pool.map(work, jobs)
+    out = [
+        (r["mean_speed"], r["fell"], r["accepted"], r["cadence_steps_per_s"])
+        for r in walk([(variant(p, nm), *c, 0) for nm, c in jobs])
+    ]
     for nm in names:
         rs = [(c, o) for (n, c), o in zip(jobs, out, strict=True) if n == nm]
         cells = " ".join(

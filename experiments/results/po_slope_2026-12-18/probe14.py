@@ -4,38 +4,34 @@ with seeds 0-9 and at +5 deg from rest with seeds 7-9; 20 s, plain MuJoCo (outpu
 
 import os
 import sys
-from multiprocessing import get_context
 
 import numpy as np
+from walk import walk
+
+from mjx_walk.policy_io import load_policy
 
 CELLS = (
     [(1.3, s, st, 0) for s in (2.5, 5, 7.5, 10) for st in ("rest", "walking")]
     + [(1.4, 10.0, "rest", k) for k in range(10)]
     + [(1.4, 5.0, "rest", k) for k in (7, 8, 9)]
 )
-_S = {}
 POLICY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "candidate.npz")  # = (i)
 
 
-def work(a):
-    from mjx_walk import cpu, metrics, scenario
-    from mjx_walk.policy_io import load_policy
-
-    g, (v, s, st, seed) = a
-    if not _S:
-        _S["r"] = cpu.Runner()
-        _S["p"] = load_policy(POLICY)[0]
-    q = {k: np.array(x) for k, x in _S["p"].items()}
+def variant(p, g):
+    q = {k: np.array(x) for k, x in p.items()}
     q["po_gain"][6, 2] = g
-    out, _ = cpu.replay_json(_S["r"], q, scenario.make(v, s, None, st, seed), 20.0, policy="x")
-    return out["mean_speed"], out["fell"], metrics.acceptance(out)
+    return q
 
 
 if __name__ == "__main__":
     gs = [float(x) for x in sys.argv[1].split(",")]
+    p = load_policy(POLICY)[0]
     jobs = [(g, c) for g in gs for c in CELLS]
-    with get_context("spawn").Pool(2) as pool:
-        out = pool.map(work, jobs)
+    out = [
+        (r["mean_speed"], r["fell"], r["accepted"])
+        for r in walk([(variant(p, g), *c) for g, c in jobs])
+    ]
     for g in gs:
         rs = [(c, o) for (gg, c), o in zip(jobs, out, strict=True) if gg == g]
         print(
