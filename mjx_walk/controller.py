@@ -13,7 +13,9 @@ Four parts, each a small pure function that :func:`step` composes (:func:`superv
      omega_k, and velocity control by a linear policy from the orbital error to stance-ankle torque;
   3. posture: torso pitch (held by the stance hip), stance knee, swing-knee touchdown angle, each a
      policy of (v_des, slope), a table over speed x slope knots (see :mod:`mjx_walk.params`);
-  4. joint PD with torque limits.
+  4. joint PD with torque limits; with ``pred_lead`` > 0 (controller_version 6) the joint loops
+     act on the joint state predicted that far ahead (:func:`predict`), against actuation
+     latency.
 The robot is never made to track the pendulum: only its IP projection is steered.
 
 No value-dependent Python branching: every choice is an ``xp.where``, so the function jits and
@@ -37,6 +39,7 @@ SEARCH_HALF_WIDTH = 0.12  # rad
 SWING_TOE_UP = 0.1  # rad of swing-foot dorsiflexion for clearance
 EXTEND_ANGLE = 0.15  # rad: extend the swing knee once the thigh is this close to its target
 MAX_SWING = 0.7  # s
+PRED_ACC_LIMIT = 200.0  # rad/s^2: clip of the finite-difference accelerations of predict()
 COP_TOE = 0.15  # m: usable centre-of-pressure lever ahead of the ankle (toe at 0.18)
 COP_HEEL = 0.04  # m: behind the ankle (heel at 0.05)
 MIN_STEP = 0.08  # m: the shortest step that counts as a touchdown
@@ -58,6 +61,8 @@ class CtrlState(NamedTuple):
     push: Any  # N s: current push-off decision
     foot_x: Any  # m: stance foot (ankle) position along the floor
     back: Any  # bool: a back step is under way (the IP falls back behind the foot)
+    qd_prev: Any  # (2, 3) joint rates seen at the last control step (predict())
+    pitch_vel_prev: Any  # torso pitch rate seen at the last control step
 
 
 class Info(NamedTuple):
@@ -111,9 +116,11 @@ def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
     return cond(xp, p["ip_mode"] > 0.5, table, analytic)
 
 
-def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) -> CtrlState:
+def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x, qd=None,
+                  pitch_vel=None) -> CtrlState:
     """Controller state at the start of an episode: left stance, the nominal IP decision
-    (``p`` at the command, :func:`mjx_walk.params.at_command`)."""
+    (``p`` at the command, :func:`mjx_walk.params.at_command`); ``qd`` (2, 3) and
+    ``pitch_vel``: the rates at t = 0 (zero if None), the predictor's first "last rates"."""
     v = xp.asarray(v_des) * 1.0
     theta_star, omega_star, push_star = nominal(xp, p, v, slope, xp.asarray(leg) * 1.0, mass)
     zero = 0.0 * v
@@ -127,7 +134,24 @@ def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x) ->
         push=push_star,
         foot_x=zero + foot_x,
         back=xp.asarray(False),
+        qd_prev=(xp.zeros((2, 3)) if qd is None else xp.asarray(qd)) + zero,
+        pitch_vel_prev=(zero if pitch_vel is None else xp.asarray(pitch_vel) + zero),
     )
+
+
+def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
+    """The joint loops' view against actuation latency: joint angles, rates and torso pitch
+    (and its rate) predicted ``p["pred_lead"]`` seconds ahead at second order, from the rates
+    and the accelerations of the last control period (finite differences of the rates seen,
+    clipped to +-``PRED_ACC_LIMIT``): ``x + lead xd + lead^2 xdd / 2``, ``xd + lead xdd``.
+    A lead of 0 returns the same values (bit for bit)."""
+    lead = p["pred_lead"]
+    acc = xp.clip((obs.qd - cs.qd_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
+    acc_p = xp.clip((obs.pitch_vel - cs.pitch_vel_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
+    h = 0.5 * lead * lead
+    return obs._replace(q=obs.q + lead * obs.qd + h * acc, qd=obs.qd + lead * acc,
+                        pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p,
+                        pitch_vel=obs.pitch_vel + lead * acc_p)
 
 
 def _pd(kp_kd, err, rate):
@@ -303,11 +327,12 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
       ``[hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]``, clipped to the limits.
     """
     ph = supervise(xp, p, cs, obs, dt)
-    legs = split_legs(xp, obs, ph.stance)
     bal = balance(xp, p, cs, obs, ph, v_des, slope, mass)
-    tau_sw = swing_leg(xp, p, obs, legs, bal, ph.t_step, v_des, slope)
-    tau_st_hip, tau_st_knee = posture(xp, p, obs, legs, slope, tau_sw[0])
-    tau_st_ankle = velocity(xp, p, obs, legs, bal, v_des, slope, mass)
+    seen = predict(xp, p, cs, obs, dt)  # the joint loops' view (``obs`` itself at lead 0)
+    legs = split_legs(xp, seen, ph.stance)
+    tau_sw = swing_leg(xp, p, seen, legs, bal, ph.t_step, v_des, slope)
+    tau_st_hip, tau_st_knee = posture(xp, p, seen, legs, slope, tau_sw[0])
+    tau_st_ankle = velocity(xp, p, seen, legs, bal, v_des, slope, mass)
 
     st_t = xp.stack([tau_st_hip, tau_st_knee, tau_st_ankle])
     sw_t = xp.stack(list(tau_sw))
@@ -326,7 +351,9 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         push=bal.push,
         foot_x=ph.foot_x,
         back=bal.back,
+        qd_prev=obs.qd,
+        pitch_vel_prev=obs.pitch_vel,
     )
     info = Info(touchdown=ph.touchdown, foothold=ph.foot_x, theta=bal.theta, flight=ph.flight,
-                stance_knee=legs.st[1])
+                stance_knee=split_legs(xp, obs, ph.stance).st[1])  # as measured
     return ctrl, cs_next, info

@@ -233,6 +233,11 @@ SPEC: dict[str, Entry] = {
     "foot_flat_kp": Entry(0.0, 0.0, 1000.0, doc="stance foot rolled onto its heel: N m/rad"),
     "st_ankle_damp": Entry(5.0, 0.0, 60.0, doc="stance ankle damping, N m s/rad"),
     "min_swing": Entry(0.15, 0.05, 0.4, doc="earliest touchdown after the last one, s"),
+    # --- actuation-latency predictor (controller_version 6) ----------------------------------
+    "pred_lead": Entry(0.0, 0.0, 0.012,
+                       doc="the joint loops see the joint angles, rates and torso pitch predicted "
+                           "this far ahead (s), from their rates and last-period accelerations; "
+                           "0 = as measured (files before version 6)"),
 }
 
 NAMES: tuple[str, ...] = tuple(SPEC)
@@ -264,6 +269,15 @@ def from_version4(old: dict[str, Any]) -> dict[str, np.ndarray]:
         if e.kind == "slope_sched" and k in old and np.ndim(old[k]) == len(sh[k]) - 1:
             a = np.asarray(old[k], dtype=np.float64)
             out[k] = np.repeat(a[:, None], NS, axis=1)
+    return out
+
+
+def from_version5(old: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A version-6 parameter dict from an older one (converted to version 5 first): the
+    latency predictor ``pred_lead`` off (0 at every speed knot), so it behaves bit for bit as
+    before."""
+    out = dict(old)
+    out.setdefault("pred_lead", np.zeros(shapes()["pred_lead"]))
     return out
 
 

@@ -17,6 +17,9 @@ slope knots, kind ``slope_sched`` of :mod:`mjx_walk.params`), so uphill cells ca
 harder than level ground; files of versions 1-4 load with their per-speed values on every
 slope knot
 (:func:`mjx_walk.params.from_version4`: the same behaviour, bit for bit).
+Version 6: an actuation-latency predictor (``pred_lead``, per speed knot: the joint loops see
+the joint state predicted that far ahead); files of versions 1-5 load with it off
+(:func:`mjx_walk.params.from_version5`: the same behaviour, bit for bit).
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
@@ -44,12 +47,13 @@ FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for on
 # Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
 # (tables over knots), the geometric fall check. 3: IP foot-placement tables with a slope axis.
 # 4: the back step (parameter ``back_step``). 5: push-off over speed x slope knots.
-# Files without the key are version 1.
-CONTROLLER_VERSION = 5
+# 6: the actuation-latency predictor (``pred_lead``). Files without the key are version 1.
+CONTROLLER_VERSION = 6
 # converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis),
 # versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged), versions 2-4
-# ``po_gain`` and ``po_phase`` on every slope knot (version 1's scalars: on every knot)
-RUNNABLE_VERSIONS = (1, 2, 3, 4, 5)
+# ``po_gain`` and ``po_phase`` on every slope knot (version 1's scalars: on every knot),
+# versions 1-5 ``pred_lead`` 0 (no prediction)
+RUNNABLE_VERSIONS = (1, 2, 3, 4, 5, 6)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -159,6 +163,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         meta.setdefault("converted_from", f"controller_version {ver}")
     if ver < 4 and "back_step" not in data:
         data["back_step"] = np.float64(0.0)
+        meta.setdefault("converted_from", f"controller_version {ver}")
+    if ver < 6 and "pred_lead" not in data:
+        data = P.from_version5(data)
         meta.setdefault("converted_from", f"controller_version {ver}")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
     if controller == "descriptive+mlp":

@@ -73,7 +73,8 @@ def _obs(**kw):
 def _cs(**kw):
     base = dict(stance=np.asarray(0), t_step=np.float64(0.3), steps=np.asarray(3),
                 mid_done=np.asarray(True), omega_k=np.float64(1.0), theta_sw=np.float64(0.2),
-                push=np.float64(5.0), foot_x=np.float64(-0.1), back=np.asarray(False))
+                push=np.float64(5.0), foot_x=np.float64(-0.1), back=np.asarray(False),
+                qd_prev=np.zeros((2, 3)), pitch_vel_prev=np.float64(0.0))
     base.update(kw)
     return controller.CtrlState(**base)
 
@@ -130,6 +131,38 @@ def test_posture_and_velocity_laws_alone(default_params):
                 foot_flat_kp=np.float64(0.0))
     t_huge = controller.velocity(np, huge, _obs(), legs, slow, 1.0, 0.0, 30.0)
     assert t_huge == pytest.approx(controller.COP_HEEL * 30.0 * controller.G)
+
+
+def test_latency_predictor_second_order_and_off_at_zero(default_params):
+    """``controller.predict``: at lead 0 the joint loops' view is the observation bit for bit;
+    at lead L each joint angle is q + L qd + L^2 a / 2 and each rate qd + L a, with a the rate
+    change over the last control period / dt, clipped to +-PRED_ACC_LIMIT (numpy and jax); the
+    step carries the rates it saw into the next state."""
+    dt, lead = 0.004, 0.006
+    qd = np.array([[1.0, -2.0, 0.5], [0.0, 3.0, -1.0]])
+    prev = np.array([[0.9, -2.0, 0.6], [0.0, 0.0, -1.0]])  # knee_r: a = 750 -> clipped to 200
+    obs = _obs(q=np.full((2, 3), 0.1), qd=qd, pitch=np.float64(0.05), pitch_vel=np.float64(0.4))
+    cs = _cs(qd_prev=prev, pitch_vel_prev=np.float64(0.2))
+    a = np.clip((qd - prev) / dt, -controller.PRED_ACC_LIMIT, controller.PRED_ACC_LIMIT)
+    assert a[1, 1] == controller.PRED_ACC_LIMIT and a[0, 0] == pytest.approx(25.0)
+    for xp in (np, jnp):
+        p = {"pred_lead": xp.asarray(0.0)}
+        same = controller.predict(xp, p, cs, obs, dt)
+        for f in ("q", "qd", "pitch", "pitch_vel"):
+            want = np.asarray(xp.asarray(getattr(obs, f)))  # float32 under jax
+            np.testing.assert_array_equal(np.asarray(getattr(same, f)), want)
+        assert same.com is obs.com and same.ankle is obs.ankle  # the rest passes through
+        ahead = controller.predict(xp, {"pred_lead": xp.asarray(lead)}, cs, obs, dt)
+        np.testing.assert_allclose(np.asarray(ahead.q), 0.1 + lead * qd + 0.5 * lead**2 * a,
+                                   rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(ahead.qd), qd + lead * a, rtol=1e-5)
+        np.testing.assert_allclose(float(ahead.pitch), 0.05 + lead * 0.4 + 0.5 * lead**2 * 50.0,
+                                   rtol=1e-5)
+        np.testing.assert_allclose(float(ahead.pitch_vel), 0.4 + lead * 50.0, rtol=1e-5)
+    pc = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
+    _, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, 30.0)
+    np.testing.assert_array_equal(cs2.qd_prev, qd)
+    assert cs2.pitch_vel_prev == 0.4
 
 
 def test_descriptors_same_in_mjx(runner, default_params):

@@ -375,3 +375,22 @@ def test_robust_es_policy_walks_8ms_delay_where_the_shipped_one_falls(runner, po
                                                      "cadence_steps_per_s")}
     s, _ = cpu.replay_json(runner, policy, scn, 10.0, policy="shipped")
     assert s["fell"] and s["delay_ms"] == 8.0
+
+
+def test_latency_predictor_walks_8ms_delay_where_measured_rates_fall(runner):
+    """Issue 13, item 2: the actuation-latency predictor (``pred_lead``, controller_version 6).
+    The second CPU robust ES policy (``experiments/results/robust_cpu_2026-12-17b/``) falls at
+    1.6 m/s, +5 deg under an 8 ms delay within 2 s as it was tuned (no prediction); the same
+    policy with its joint loops on the state predicted 4 ms ahead walks 10 s there, accepted as
+    on the grid (``experiments/results/delay_predict_2026-12-18/``)."""
+    from mjx_walk import cpu, metrics
+
+    scn = scenario.make(1.6, 5.0, None, "walking", 0, delay_ms=8.0)
+    p = load_policy("experiments/results/robust_cpu_2026-12-17b/policy.npz")[0]
+    assert not p["pred_lead"].any()  # a version-4 file: the predictor off
+    r0, _ = cpu.replay_json(runner, p, scn, 10.0, policy="measured")
+    assert r0["fell"] and r0["fall_time_s"] < 2.0
+    r4, _ = cpu.replay_json(runner, dict(p, pred_lead=np.full_like(p["pred_lead"], 0.004)), scn,
+                            10.0, policy="predicted")
+    assert metrics.acceptance(r4), {k: r4[k] for k in ("fell", "fall_time_s", "mean_speed",
+                                                       "mean_stance_knee_deg")}
