@@ -9,7 +9,7 @@ import os
 import sys
 
 import numpy as np
-from walk import walk
+from walk import walk_variants
 
 from mjx_walk.policy_io import load_policy
 
@@ -41,13 +41,9 @@ def variant(p, name, slope):
 if __name__ == "__main__":
     names = sys.argv[1].split(",")
     p = load_policy(POLICY)[0]
-    jobs = [(nm, c) for nm in names for c in CELLS]
-    out = [
-        (r["mean_speed"], r["fell"], r["accepted"])
-        for r in walk([(variant(p, nm, c[1]), *c, 0) for nm, c in jobs])
-    ]
+    res = walk_variants(names, [(*c, 0) for c in CELLS], lambda nm, c: variant(p, nm, c[1]))
     for nm in names:
-        rs = [(c, o) for (n, c), o in zip(jobs, out, strict=True) if n == nm]
+        rs = [(c, (r["mean_speed"], r["fell"], r["accepted"])) for c, r in res[nm]]
         print(nm, sum(o[2] for _, o in rs), "/", len(rs))
         for v in SP:
             cells = " ".join(

@@ -6,7 +6,7 @@ import os
 import sys
 
 import numpy as np
-from walk import walk
+from walk import walk_variants
 
 from mjx_walk.policy_io import load_policy
 
@@ -27,13 +27,12 @@ def variant(p, name):
 if __name__ == "__main__":
     names = sys.argv[1].split(",")
     p = load_policy(POLICY)[0]
-    jobs = [(nm, c) for nm in names for c in CELLS]
-    out = [
-        (r["mean_speed"], r["fell"], r["accepted"], r["cadence_steps_per_s"])
-        for r in walk([(variant(p, nm), *c, 0) for nm, c in jobs])
-    ]
+    res = walk_variants(names, [(*c, 0) for c in CELLS], lambda nm, c: variant(p, nm))
     for nm in names:
-        rs = [(c, o) for (n, c), o in zip(jobs, out, strict=True) if n == nm]
+        rs = [
+            (c, (r["mean_speed"], r["fell"], r["accepted"], r["cadence_steps_per_s"]))
+            for c, r in res[nm]
+        ]
         cells = " ".join(
             f"{c[1]:+g}:{o[0]:.2f}/{o[3]:.1f}{'F' if o[1] else ''}{'*' if o[2] else ''}"
             for c, o in rs

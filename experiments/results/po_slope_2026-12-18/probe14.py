@@ -6,7 +6,7 @@ import os
 import sys
 
 import numpy as np
-from walk import walk
+from walk import walk_variants
 
 from mjx_walk.policy_io import load_policy
 
@@ -27,13 +27,9 @@ def variant(p, g):
 if __name__ == "__main__":
     gs = [float(x) for x in sys.argv[1].split(",")]
     p = load_policy(POLICY)[0]
-    jobs = [(g, c) for g in gs for c in CELLS]
-    out = [
-        (r["mean_speed"], r["fell"], r["accepted"])
-        for r in walk([(variant(p, g), *c) for g, c in jobs])
-    ]
+    res = walk_variants(gs, CELLS, lambda g, c: variant(p, g))
     for g in gs:
-        rs = [(c, o) for (gg, c), o in zip(jobs, out, strict=True) if gg == g]
+        rs = [(c, (r["mean_speed"], r["fell"], r["accepted"])) for c, r in res[g]]
         print(
             g,
             sum(o[2] for _, o in rs),
