@@ -4,8 +4,9 @@ row (every table column and scheduled gain at that speed), in plain MuJoCo (CPU)
 The ``table`` entries (torso pitch, stance knee, swing-knee touchdown and flexion, flexion time,
 step angle, ankle bias) are bilinear over speed x slope knots, so one knot cell's values act
 only between its neighbouring knots: tuning that cell alone leaves every other grid cell as it
-is. Without ``--slope`` the whole row of the speed knot is searched (its 40 values: the tables at
-every slope knot and the ``sched`` gains), which acts between the neighbouring speed knots.
+is. Without ``--slope`` the whole row of the speed knot is searched (its 51 values,
+:func:`mjx_walk.params.region_indices`: the tables at every slope knot and the ``sched`` gains),
+which acts between the neighbouring speed knots.
 Each candidate is scored on the grid runs and off-grid commands the cell touches (20 s as the
 grid, or ``--duration``): accepted runs (the grid's acceptance) first, the ES fitness terms
 (:func:`mjx_walk.optim.fitness.of_runs`) to break ties. The result is kept only if it accepts

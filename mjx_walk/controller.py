@@ -11,6 +11,8 @@ Four parts, each a small pure function that :func:`step` composes (:func:`superv
      behind the capture point and its landing there is a touchdown;
   2. balance: foot placement from an IP policy (theta_sw, push p) chosen at each mid-stance from
      omega_k, and velocity control by a linear policy from the orbital error to stance-ankle torque;
+     with ``speed_trim`` on (controller_version 7) both aim at the command plus an integral of
+     the step speed's error (:func:`speed_trim`);
   3. posture: torso pitch (held by the stance hip), stance knee, swing-knee touchdown angle, each a
      policy of (v_des, slope), a table over speed x slope knots (see :mod:`mjx_walk.params`);
   4. joint PD with torque limits; with ``pred_lead`` > 0 (controller_version 6) the joint loops
@@ -47,6 +49,7 @@ BACK_RATE = 0.05  # rad/s: the IP swinging back (theta < 0) faster than this cal
 BACK_MARGIN = 0.05  # m: a back step lands this far behind the capture point
 START_BACK_T = 0.5  # s: before the first touchdown a back step is called only after this long
 BACK_HIP = 40.0  # N m: swing-hip torque limit of a back step
+TRIM_START_STEPS = 4  # the speed trim integrates from this many touchdowns on (past the start)
 
 
 class CtrlState(NamedTuple):
@@ -63,6 +66,8 @@ class CtrlState(NamedTuple):
     back: Any  # bool: a back step is under way (the IP falls back behind the foot)
     qd_prev: Any  # (2, 3) joint rates seen at the last control step (predict())
     pitch_vel_prev: Any  # torso pitch rate seen at the last control step
+    v_trim: Any  # m/s: the speed trim, added to the command the IP layer aims at (v_ref)
+    x_td: Any  # m: CoM position along the floor at the last touchdown (the trim's step speed)
 
 
 class Info(NamedTuple):
@@ -117,10 +122,12 @@ def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
 
 
 def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x, qd=None,
-                  pitch_vel=None) -> CtrlState:
+                  pitch_vel=None, com_x=None) -> CtrlState:
     """Controller state at the start of an episode: left stance, the nominal IP decision
     (``p`` at the command, :func:`mjx_walk.params.at_command`); ``qd`` (2, 3) and
-    ``pitch_vel``: the rates at t = 0 (zero if None), the predictor's first "last rates"."""
+    ``pitch_vel``: the rates at t = 0 (zero if None), the predictor's first "last rates";
+    ``com_x``: the CoM along the floor at t = 0 (``foot_x`` if None); the speed trim starts
+    at 0."""
     v = xp.asarray(v_des) * 1.0
     theta_star, omega_star, push_star = nominal(xp, p, v, slope, xp.asarray(leg) * 1.0, mass)
     zero = 0.0 * v
@@ -136,7 +143,27 @@ def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x, qd
         back=xp.asarray(False),
         qd_prev=(xp.zeros((2, 3)) if qd is None else xp.asarray(qd)) + zero,
         pitch_vel_prev=(zero if pitch_vel is None else xp.asarray(pitch_vel) + zero),
+        v_trim=zero,
+        x_td=zero + (foot_x if com_x is None else com_x),
     )
+
+
+def speed_trim(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, dt: float):
+    """The speed trim (controller_version 7): an integral of the step speed's error, added to
+    the command that the IP layer (foot placement, stance-ankle velocity law) aims at, so that
+    the walker's steady speed meets the command where the IP model's target gait does not
+    (the robot is not an IP). At each touchdown from the :data:`TRIM_START_STEPS`-th on (not
+    ending a back step): ``v_trim += gain * clip(v_des - step speed, +-err_max)``, clipped to
+    ``+-max``, with ``p["speed_trim"] = [gain, max, err_max]`` (gain 0: off, bit for bit the
+    controller before). The error clip keeps a push (a large, brief error, the IP layer's job)
+    from winding the trim up: it corrects a steady bias at most ``gain * err_max`` a step.
+    Returns ``(v_trim, x_td)`` after this control step."""
+    gain, cap, err_max = p["speed_trim"][0], p["speed_trim"][1], p["speed_trim"][2]
+    v_step = (obs.com[0] - cs.x_td) / xp.maximum(cs.t_step + dt, 1e-3)
+    err = xp.clip(v_des - v_step, -err_max, err_max)
+    use = ph.touchdown & (cs.steps >= TRIM_START_STEPS) & ~cs.back
+    trim = xp.where(use, xp.clip(cs.v_trim + gain * err, -cap, cap), cs.v_trim)
+    return trim, xp.where(ph.touchdown, obs.com[0], cs.x_td)
 
 
 def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
@@ -327,12 +354,14 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
       ``[hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]``, clipped to the limits.
     """
     ph = supervise(xp, p, cs, obs, dt)
-    bal = balance(xp, p, cs, obs, ph, v_des, slope, mass)
+    v_ref = v_des + cs.v_trim  # what the IP layer aims at (v_des while the trim is off)
+    bal = balance(xp, p, cs, obs, ph, v_ref, slope, mass)
     seen = predict(xp, p, cs, obs, dt)  # the joint loops' view (``obs`` itself at lead 0)
     legs = split_legs(xp, seen, ph.stance)
     tau_sw = swing_leg(xp, p, seen, legs, bal, ph.t_step, v_des, slope)
     tau_st_hip, tau_st_knee = posture(xp, p, seen, legs, slope, tau_sw[0])
-    tau_st_ankle = velocity(xp, p, seen, legs, bal, v_des, slope, mass)
+    tau_st_ankle = velocity(xp, p, seen, legs, bal, v_ref, slope, mass)
+    v_trim, x_td = speed_trim(xp, p, cs, obs, ph, v_des, dt)
 
     st_t = xp.stack([tau_st_hip, tau_st_knee, tau_st_ankle])
     sw_t = xp.stack(list(tau_sw))
@@ -353,6 +382,8 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         back=bal.back,
         qd_prev=obs.qd,
         pitch_vel_prev=obs.pitch_vel,
+        v_trim=v_trim,
+        x_td=x_td,
     )
     info = Info(touchdown=ph.touchdown, foothold=ph.foot_x, theta=bal.theta, flight=ph.flight,
                 stance_knee=split_legs(xp, obs, ph.stance).st[1])  # as measured

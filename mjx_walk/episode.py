@@ -85,7 +85,8 @@ def start(xp, p: dict, mc: robot.ModelConsts, d, scn: Scenario, duration: float)
     ``p`` from :func:`policy_at`)."""
     obs = descriptors.observe(xp, mc, d)
     cs = controller.initial_state(xp, p, scn.speed, scn.slope, mc.leg_length,
-                                  mc.total_mass, obs.ankle[0, 0], obs.qd, obs.pitch_vel)
+                                  mc.total_mass, obs.ankle[0, 0], obs.qd, obs.pitch_vel,
+                                  obs.com[0])
     acc = metrics.init(xp, obs.com[0], duration)
     return cs, acc
 

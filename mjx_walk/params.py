@@ -238,6 +238,12 @@ SPEC: dict[str, Entry] = {
                        doc="the joint loops see the joint angles, rates and torso pitch predicted "
                            "this far ahead (s), from their rates and last-period accelerations; "
                            "0 = as measured (files before version 6)"),
+    # --- speed trim (controller_version 7) ----------------------------------------------------
+    "speed_trim": Entry((0.0, 0.4, 0.1), (0.0, 0.0, 0.02), (0.6, 0.6, 0.5), "slope_sched",
+                        doc="[gain, max, err_max] over speed x slope: at each touchdown past the "
+                            "start the command the IP layer aims at moves by gain x (command - "
+                            "step speed, clipped to +-err_max m/s), m/s per m/s, held within "
+                            "+-max (m/s); gain 0 = off (files before version 7)"),
 }
 
 NAMES: tuple[str, ...] = tuple(SPEC)
@@ -278,6 +284,18 @@ def from_version5(old: dict[str, Any]) -> dict[str, np.ndarray]:
     before."""
     out = dict(old)
     out.setdefault("pred_lead", np.zeros(shapes()["pred_lead"]))
+    return out
+
+
+def from_version6(old: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A version-7 parameter dict from an older one (converted to version 6 first): the speed
+    trim ``speed_trim`` off (gain 0 at every speed x slope knot), so it behaves bit for bit as
+    before."""
+    out = dict(old)
+    if "speed_trim" not in out:
+        trim = np.zeros(shapes()["speed_trim"])
+        trim[..., 1:] = SPEC["speed_trim"].legacy[1:]
+        out["speed_trim"] = trim
     return out
 
 

@@ -20,6 +20,9 @@ slope knot
 Version 6: an actuation-latency predictor (``pred_lead``, per speed knot: the joint loops see
 the joint state predicted that far ahead); files of versions 1-5 load with it off
 (:func:`mjx_walk.params.from_version5`: the same behaviour, bit for bit).
+Version 7: a speed trim (``speed_trim``, per speed knot: an integral of the step speed's error
+on the command the IP layer aims at); files of versions 1-6 load with it off
+(:func:`mjx_walk.params.from_version6`: the same behaviour, bit for bit).
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
@@ -47,13 +50,14 @@ FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for on
 # Bumped whenever the controller's behaviour for the same parameters changes. 2: local control
 # (tables over knots), the geometric fall check. 3: IP foot-placement tables with a slope axis.
 # 4: the back step (parameter ``back_step``). 5: push-off over speed x slope knots.
-# 6: the actuation-latency predictor (``pred_lead``). Files without the key are version 1.
-CONTROLLER_VERSION = 6
+# 6: the actuation-latency predictor (``pred_lead``). 7: the speed trim (``speed_trim``).
+# Files without the key are version 1.
+CONTROLLER_VERSION = 7
 # converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis),
 # versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged), versions 2-4
 # ``po_gain`` and ``po_phase`` on every slope knot (version 1's scalars: on every knot),
-# versions 1-5 ``pred_lead`` 0 (no prediction)
-RUNNABLE_VERSIONS = (1, 2, 3, 4, 5, 6)
+# versions 1-5 ``pred_lead`` 0 (no prediction), versions 1-6 ``speed_trim`` gain 0 (no trim)
+RUNNABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -166,6 +170,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         meta.setdefault("converted_from", f"controller_version {ver}")
     if ver < 6 and "pred_lead" not in data:
         data = P.from_version5(data)
+        meta.setdefault("converted_from", f"controller_version {ver}")
+    if ver < 7 and "speed_trim" not in data:
+        data = P.from_version6(data)
         meta.setdefault("converted_from", f"controller_version {ver}")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
     if controller == "descriptive+mlp":

@@ -74,7 +74,8 @@ def _cs(**kw):
     base = dict(stance=np.asarray(0), t_step=np.float64(0.3), steps=np.asarray(3),
                 mid_done=np.asarray(True), omega_k=np.float64(1.0), theta_sw=np.float64(0.2),
                 push=np.float64(5.0), foot_x=np.float64(-0.1), back=np.asarray(False),
-                qd_prev=np.zeros((2, 3)), pitch_vel_prev=np.float64(0.0))
+                qd_prev=np.zeros((2, 3)), pitch_vel_prev=np.float64(0.0),
+                v_trim=np.float64(0.0), x_td=np.float64(-0.5))
     base.update(kw)
     return controller.CtrlState(**base)
 
@@ -163,6 +164,54 @@ def test_latency_predictor_second_order_and_off_at_zero(default_params):
     _, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, 30.0)
     np.testing.assert_array_equal(cs2.qd_prev, qd)
     assert cs2.pitch_vel_prev == 0.4
+
+
+def test_speed_trim_integrates_step_speed_error_from_the_fourth_touchdown(default_params):
+    """``controller.speed_trim`` (controller_version 7): at a touchdown from the
+    TRIM_START_STEPS-th on, the trim moves by gain x (command - step speed), the step speed
+    being the CoM's travel since the last touchdown over the step's duration, the error
+    clipped to +-err_max and the trim to +-max; no change between touchdowns, before the
+    fourth, or when a back step ends; every
+    touchdown records the CoM. At gain 0 the step aims the IP layer at the command bit for bit
+    (numpy and jax), and a nonzero trim changes the torques only through the IP layer."""
+    dt = 0.004
+    td = controller.Phase(touchdown=np.asarray(True), stance=np.asarray(1), t_step=np.float64(0),
+                          foot_x=np.float64(0.2), mid_done=np.asarray(False),
+                          flight=np.asarray(False))
+    obs = _obs(com=np.array([0.1, 0.9]))  # 0.6 m since x_td = -0.5, over 0.3 + dt s
+    v_step = 0.6 / (0.3 + dt)
+    for xp in (np, jnp):
+        p = {"speed_trim": xp.asarray([0.25, 0.4, 0.5])}
+        cs = _cs(steps=np.asarray(controller.TRIM_START_STEPS), v_trim=np.float64(0.05))
+        trim, x_td = controller.speed_trim(xp, p, cs, obs, td, 1.5, dt)
+        assert float(trim) == pytest.approx(0.05 + 0.25 * (1.5 - v_step), rel=1e-5)
+        assert float(x_td) == pytest.approx(0.1)
+        small = {"speed_trim": xp.asarray([0.25, 0.4, 0.1])}  # the error clipped to 0.1 m/s
+        for v, want in ((1.5, 0.05 - 0.025), (3.0, 0.05 + 0.025)):
+            t2, _ = controller.speed_trim(xp, small, cs, obs, td, v, dt)
+            assert float(t2) == pytest.approx(want, rel=1e-5)
+        p = {"speed_trim": xp.asarray([0.25, 0.4, 50.0])}
+        hi, _ = controller.speed_trim(xp, p, cs, obs, td, 9.0, dt)  # clipped at +max
+        lo, _ = controller.speed_trim(xp, p, cs, obs, td, -9.0, dt)
+        assert float(hi) == pytest.approx(0.4) and float(lo) == pytest.approx(-0.4)
+        for c, ph in ((cs, td._replace(touchdown=np.asarray(False))),
+                      (cs._replace(steps=np.asarray(controller.TRIM_START_STEPS - 1)), td),
+                      (cs._replace(back=np.asarray(True)), td)):
+            same, x2 = controller.speed_trim(xp, p, c, obs, ph, 1.5, dt)
+            assert float(same) == pytest.approx(0.05)
+            assert float(x2) == pytest.approx(0.1 if bool(ph.touchdown) else -0.5)
+    # through step(): gain 0 keeps the trim at 0 and the torques those of the command; a trim
+    # of +0.3 m/s changes the stance ankle's (velocity law) and not the posture loops'
+    pc = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
+    off = dict(pc, speed_trim=np.array([0.0, 0.4, 0.1]))
+    cs = _cs(steps=np.asarray(6), t_step=np.float64(0.25), mid_done=np.asarray(True))
+    walk = _obs(contact=np.array([True, False]))
+    u0, c0, _ = controller.step(np, off, cs, walk, 1.0, 0.0, dt, 30.0)
+    u1, _, _ = controller.step(np, off, cs._replace(v_trim=np.float64(0.3)), walk, 1.0, 0.0,
+                               dt, 30.0)
+    assert float(c0.v_trim) == 0.0 and float(c0.x_td) == -0.5  # no touchdown: x_td kept
+    assert u1[2] != u0[2]  # stance (left) ankle: the velocity law aims at 1.3 m/s
+    assert u1[1] == u0[1]  # stance knee: posture, at the command
 
 
 def test_descriptors_same_in_mjx(runner, default_params):

@@ -8,8 +8,9 @@ policy, whose 1.4 m/s row walked short quick steps that the 1.6 m/s row's long o
 with; the 1.4 m/s row of 2026-12-17 walks in the 1.6 m/s row's manner), 1.3 m/s at +10 deg
 (0.64 m/s, too slow, with the (h) policy, before the push-off got a slope axis and pushed harder
 uphill only, 2026-12-18 (i); 1.3 m/s at +2.5 deg, held here from 2026-12-17 to (h), walks
-0.95 m/s with (i): experiments/results/po_slope_2026-12-18/README.md), and 0.4 m/s at -7.5 deg
-(0.449 m/s, 12 % fast, before the 0.4 m/s, -10 deg knot cell was tuned on 2026-12-17)."""
+0.95 m/s with (i): experiments/results/po_slope_2026-12-18/README.md; in 20 s from a walking
+start with (j)'s speed trim: the last test), and 0.4 m/s at -7.5 deg (0.449 m/s, 12 % fast,
+before the 0.4 m/s, -10 deg knot cell was tuned on 2026-12-17)."""
 
 import pytest
 
@@ -70,3 +71,19 @@ def test_shipped_policy_walks_2ms_uphill_20s_from_a_perturbed_walking_start(runn
                            policy="shipped")
     assert metrics.acceptance(r), {k: r[k] for k in (
         "fell", "fall_time_s", "mean_speed", "mean_stance_knee_deg", "cadence_steps_per_s")}
+
+
+def test_speed_trim_brings_1_3ms_at_2_5deg_to_speed(runner, shipped):
+    """Off the grid, 1.3 m/s at +2.5 deg from a walking start, 20 s: the shipped policy's speed
+    trim (controller_version 7, on the level-ground column: gain 0.15 here) walks it within
+    10 %; the same policy with the trim off walks 0.97 m/s, as (i) did (25 % slow: the gait
+    between the 1.2 and 1.4 m/s knots settles slow, and only the foot placement aimed above the
+    command lifts it; experiments/results/speed_trim_2026-12-18/README.md)."""
+    scn = scenario.make(1.3, 2.5, None, "walking", 0)
+    on, _ = cpu.replay_json(runner, shipped, scn, 20.0, policy="shipped")
+    trim = shipped["speed_trim"].copy()
+    trim[..., 0] = 0.0
+    off, _ = cpu.replay_json(runner, dict(shipped, speed_trim=trim), scn, 20.0, policy="off")
+    assert shipped["speed_trim"][..., 0].any()
+    assert metrics.acceptance(on), (on["fell"], on["mean_speed"], on["cadence_steps_per_s"])
+    assert not off["fell"] and off["mean_speed"] < 1.0 and not metrics.acceptance(off)
