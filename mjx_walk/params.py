@@ -12,7 +12,7 @@ its own and tuning one speed cannot spoil another.
 * ``sched`` entries (balance and joint-level gains): shape ``(NV,) + shape``, scheduled over
   :data:`SPEED_KNOTS`, piecewise-linear in speed.
 * ``slope_sched`` entries (the push-off gain and phase ``po_gain``, ``po_phase``,
-  controller_version 5): a ``sched``
+  controller_version 5; the speed trim ``speed_trim``, controller_version 7): a ``sched``
   entry with a slope axis, shape ``(NV, NS) + shape`` over speed x slope knots, bilinear like a
   ``table`` but written as the level-ground column plus slope-weighted differences to it
   (:func:`slope_sched_value`), so that a value constant over slopes (a converted version-4 file,

@@ -20,8 +20,8 @@ slope knot
 Version 6: an actuation-latency predictor (``pred_lead``, per speed knot: the joint loops see
 the joint state predicted that far ahead); files of versions 1-5 load with it off
 (:func:`mjx_walk.params.from_version5`: the same behaviour, bit for bit).
-Version 7: a speed trim (``speed_trim``, per speed knot: an integral of the step speed's error
-on the command the IP layer aims at); files of versions 1-6 load with it off
+Version 7: a speed trim (``speed_trim``, over speed x slope knots: an integral of the step
+speed's error on the command the IP layer aims at); files of versions 1-6 load with it off
 (:func:`mjx_walk.params.from_version6`: the same behaviour, bit for bit).
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
