@@ -171,9 +171,9 @@ def test_speed_trim_integrates_step_speed_error_from_the_fourth_touchdown(defaul
     TRIM_START_STEPS-th on, the trim moves by gain x (command - step speed), the step speed
     being the CoM's travel since the last touchdown over the step's duration, the error
     clipped to +-err_max and the trim to +-max; no change between touchdowns, before the
-    fourth, or when a back step ends; every
-    touchdown records the CoM. At gain 0 the step aims the IP layer at the command bit for bit
-    (numpy and jax), and a nonzero trim changes the torques only through the IP layer."""
+    fourth, or when a back step ends; every touchdown records the CoM (numpy and jax).
+    Through ``step`` (numpy): at gain 0 the trim stays 0; a trim changes the stance-ankle law
+    and the mid-stance foot-placement decision (the IP layer), not the posture loops."""
     dt = 0.004
     td = controller.Phase(touchdown=np.asarray(True), stance=np.asarray(1), t_step=np.float64(0),
                           foot_x=np.float64(0.2), mid_done=np.asarray(False),
@@ -212,6 +212,13 @@ def test_speed_trim_integrates_step_speed_error_from_the_fourth_touchdown(defaul
     assert float(c0.v_trim) == 0.0 and float(c0.x_td) == -0.5  # no touchdown: x_td kept
     assert u1[2] != u0[2]  # stance (left) ankle: the velocity law aims at 1.3 m/s
     assert u1[1] == u0[1]  # stance knee: posture, at the command
+    # at the mid-stance crossing the IP decision aims at 1.3 m/s: a faster orbit, more push-off
+    cross = cs._replace(mid_done=np.asarray(False))
+    _, d0, _ = controller.step(np, off, cross, walk, 1.0, 0.0, dt, 30.0)
+    _, d1, _ = controller.step(np, off, cross._replace(v_trim=np.float64(0.3)), walk, 1.0, 0.0,
+                               dt, 30.0)
+    assert bool(d0.mid_done) and bool(d1.mid_done)  # the crossing happened in both
+    assert d1.push > d0.push
 
 
 def test_descriptors_same_in_mjx(runner, default_params):

@@ -9,17 +9,14 @@ import os
 import sys
 
 import numpy as np
+from probe import env_trim
 
 from mjx_walk import basin, policy_io
 
 if __name__ == "__main__":
     p = policy_io.load_policy(os.environ.get("POLICY", "checkpoints/default.npz"))[0]
     if "GAIN" in os.environ:
-        t = np.zeros(p["speed_trim"].shape)
-        t[..., 1] = float(os.environ.get("MAX", "0.4"))
-        t[..., 2] = float(os.environ.get("ERR", "0.1"))
-        t[:, 1, 0] = np.array(os.environ["GAIN"].split(","), float)
-        p["speed_trim"] = t
+        p["speed_trim"] = env_trim(p["speed_trim"].shape, level=True)
     for v in map(float, sys.argv[1:]):
         spec = basin.BasinSpec(speed=v, impulses=tuple(np.round(np.arange(-60, 60.001, 5), 6)))
         s = basin.measure(p, spec, backend="cpu", policy="probe", workers=2)["summary"]

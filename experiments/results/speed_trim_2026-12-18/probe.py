@@ -45,17 +45,23 @@ def _setup():
         )
     p = policy_io.load_policy(os.environ.get("POLICY", "checkpoints/default.npz"))[0]
     if "GAIN" in os.environ:
-        t = np.zeros(p["speed_trim"].shape)
-        t[..., 1] = float(os.environ.get("MAX", "0.4"))
-        t[..., 2] = float(os.environ.get("ERR", "0.1"))
-        t[..., 0] = (
-            0.0
-            if os.environ.get("LEVEL")
-            else np.array(os.environ["GAIN"].split(","), float)[:, None]
-        )
-        t[:, 1, 0] = np.array(os.environ["GAIN"].split(","), float)  # the level-ground column
-        p["speed_trim"] = t
+        p["speed_trim"] = env_trim(p["speed_trim"].shape, level=bool(os.environ.get("LEVEL")))
     return p
+
+
+def env_trim(shape, level: bool) -> np.ndarray:
+    """A ``speed_trim`` array from the environment: ``GAIN`` (one value, or one per speed knot,
+    comma-separated) on every knot or (``level``) on the level-ground column only, ``MAX``
+    (default 0.4) and ``ERR`` (default 0.1) everywhere. Also used by ``trace.py`` and
+    ``basin_probe.py``."""
+    gain = np.array(os.environ["GAIN"].split(","), float)
+    t = np.zeros(shape)
+    t[..., 1] = float(os.environ.get("MAX", "0.4"))
+    t[..., 2] = float(os.environ.get("ERR", "0.1"))
+    if not level:
+        t[..., 0] = gain[:, None]
+    t[:, 1, 0] = gain  # the level-ground column
+    return t
 
 
 def one(job):

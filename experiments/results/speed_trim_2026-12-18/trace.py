@@ -9,6 +9,7 @@ import os
 import sys
 
 import numpy as np
+from probe import env_trim
 
 from mjx_walk import cpu, policy_io, scenario
 
@@ -25,11 +26,7 @@ class Logged(cpu.Descriptive):
 if __name__ == "__main__":
     p = policy_io.load_policy(os.environ.get("POLICY", "checkpoints/default.npz"))[0]
     if "GAIN" in os.environ:
-        t = np.zeros(p["speed_trim"].shape)
-        t[..., 1] = float(os.environ.get("MAX", 0.4))
-        t[..., 2] = float(os.environ.get("ERR", 0.1))
-        t[:, 1, 0] = float(os.environ["GAIN"])
-        p["speed_trim"] = t
+        p["speed_trim"] = env_trim(p["speed_trim"].shape, level=True)
     v, s, start = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
     ag = Logged(p)
     ag.log, ag.t = [], 0.0
