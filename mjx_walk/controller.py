@@ -17,7 +17,8 @@ Four parts, each a small pure function that :func:`step` composes (:func:`superv
      policy of (v_des, slope), a table over speed x slope knots (see :mod:`mjx_walk.params`);
   4. joint PD with torque limits; with ``pred_lead`` > 0 (controller_version 6) the joint loops
      act on the joint state predicted that far ahead (:func:`predict`), against actuation
-     latency.
+     latency; with ``pred_smith`` > 0 (controller_version 8) the prediction also counts the
+     torques already commanded that have not acted yet (a Smith predictor).
 The robot is never made to track the pendulum: only its IP projection is steered.
 
 No value-dependent Python branching: every choice is an ``xp.where``, so the function jits and
@@ -42,6 +43,21 @@ SWING_TOE_UP = 0.1  # rad of swing-foot dorsiflexion for clearance
 EXTEND_ANGLE = 0.15  # rad: extend the swing knee once the thigh is this close to its target
 MAX_SWING = 0.7  # s
 PRED_ACC_LIMIT = 200.0  # rad/s^2: clip of the finite-difference accelerations of predict()
+# The Smith term of predict(): d(acceleration of the stance hip, knee, ankle, swing hip, knee,
+# ankle and the torso pitch)/d(torque at the stance hip, knee, ankle, swing hip, knee, ankle),
+# rad/s^2 per N m, of this robot in single stance, contacts on (MuJoCo's qacc by finite
+# differences at 277 instants of nominal walks at 0.4-1.6 m/s, mean;
+# experiments/results/smith_2026-12-18/probe.py B, B.json)
+SMITH_B = (
+    (3.958, 4.910, 1.860, 1.617, 0.269, -0.170),
+    (4.910, 9.310, 4.615, 0.492, 0.301, -0.005),
+    (1.863, 4.609, 5.159, -0.035, 0.194, 0.086),
+    (1.619, 0.475, -0.047, 4.548, 5.415, -0.177),
+    (0.269, 0.301, 0.192, 5.348, 16.169, 2.197),
+    (-0.169, -0.003, 0.086, -0.177, 2.222, 31.053),
+    (1.033, 0.163, -0.123, 0.988, 0.046, -0.104),
+)
+PRED_PERIODS = 3  # the torque history of the Smith term: up to 12 ms of lead at 4 ms
 COP_TOE = 0.15  # m: usable centre-of-pressure lever ahead of the ankle (toe at 0.18)
 COP_HEEL = 0.04  # m: behind the ankle (heel at 0.05)
 MIN_STEP = 0.08  # m: the shortest step that counts as a touchdown
@@ -68,6 +84,7 @@ class CtrlState(NamedTuple):
     pitch_vel_prev: Any  # torso pitch rate seen at the last control step
     v_trim: Any  # m/s: the speed trim, added to the command the IP layer aims at (v_ref)
     x_td: Any  # m: CoM position along the floor at the last touchdown (the trim's step speed)
+    u_hist: Any  # (PRED_PERIODS + 1, 6): torques commanded 1, 2, ... periods ago (predict())
 
 
 class Info(NamedTuple):
@@ -145,6 +162,7 @@ def initial_state(xp, p: dict, v_des, slope, leg: float, mass: float, foot_x, qd
         pitch_vel_prev=(zero if pitch_vel is None else xp.asarray(pitch_vel) + zero),
         v_trim=zero,
         x_td=zero + (foot_x if com_x is None else com_x),
+        u_hist=xp.zeros((PRED_PERIODS + 1, 6)) + zero,
     )
 
 
@@ -171,14 +189,38 @@ def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
     (and its rate) predicted ``p["pred_lead"]`` seconds ahead at second order, from the rates
     and the accelerations of the last control period (finite differences of the rates seen,
     clipped to +-``PRED_ACC_LIMIT``): ``x + lead xd + lead^2 xdd / 2``, ``xd + lead xdd``.
-    A lead of 0 returns the same values (bit for bit)."""
+    A lead of 0 returns the same values (bit for bit).
+
+    With ``p["pred_smith"]`` = s > 0 (controller_version 8) the prediction over the lead's
+    k = round(lead / dt) periods also counts the torques already commanded that have not acted
+    yet (a Smith predictor): the last period's acceleration acted under the command of k + 1
+    periods ago, so period j of the lead accelerates by
+    ``s * SMITH_B @ (u[k - 1 - j] - u[k])`` more (``u[r]``: the command of r + 1 periods ago,
+    :data:`SMITH_B` in the stance/swing frame of the present stance leg). s = 0 adds exactly
+    nothing. A lead that is not the actuation delay mispredicts: the lead is the robot's
+    latency, a property of the robot (``experiments/results/smith_2026-12-18/``)."""
     lead = p["pred_lead"]
     acc = xp.clip((obs.qd - cs.qd_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
     acc_p = xp.clip((obs.pitch_vel - cs.pitch_vel_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
     h = 0.5 * lead * lead
-    return obs._replace(q=obs.q + lead * obs.qd + h * acc, qd=obs.qd + lead * acc,
-                        pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p,
-                        pitch_vel=obs.pitch_vel + lead * acc_p)
+    # Smith term, in actuator order: rows the 6 joints and the pitch, columns the 6 torques
+    b0 = xp.asarray(SMITH_B)
+    swap = xp.asarray([3, 4, 5, 0, 1, 2])
+    b1 = xp.concatenate([b0[:6][swap][:, swap], b0[6:][:, swap]])
+    b_act = xp.where(cs.stance == 0, b0, b1)
+    k = xp.round(lead / dt)
+    rows = xp.arange(PRED_PERIODS + 1)
+    u_old = ((rows == k)[:, None] * cs.u_hist).sum(axis=0)
+    dx = dv = xp.zeros(7)
+    for j in range(PRED_PERIODS):
+        u_j = ((rows == k - 1 - j)[:, None] * cs.u_hist).sum(axis=0)
+        da = xp.where(j < k, p["pred_smith"] * (b_act @ (u_j - u_old)), 0.0)
+        dx = dx + (k - j - 0.5) * dt * dt * da
+        dv = dv + dt * da
+    return obs._replace(q=obs.q + lead * obs.qd + h * acc + dx[:6].reshape(2, 3),
+                        qd=obs.qd + lead * acc + dv[:6].reshape(2, 3),
+                        pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p + dx[6],
+                        pitch_vel=obs.pitch_vel + lead * acc_p + dv[6])
 
 
 def _pd(kp_kd, err, rate):
@@ -384,6 +426,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         pitch_vel_prev=obs.pitch_vel,
         v_trim=v_trim,
         x_td=x_td,
+        u_hist=xp.concatenate([ctrl[None], cs.u_hist[:-1]]),
     )
     info = Info(touchdown=ph.touchdown, foothold=ph.foot_x, theta=bal.theta, flight=ph.flight,
                 stance_knee=split_legs(xp, obs, ph.stance).st[1])  # as measured

@@ -238,6 +238,10 @@ SPEC: dict[str, Entry] = {
                        doc="the joint loops see the joint angles, rates and torso pitch predicted "
                            "this far ahead (s), from their rates and last-period accelerations; "
                            "0 = as measured (files before version 6)"),
+    "pred_smith": Entry(0.0, 0.0, 1.5,
+                        doc="the latency predictor also counts the torques commanded and not yet "
+                            "acting, times this (a Smith predictor over round(pred_lead / 4 ms) "
+                            "periods; controller_version 8); 0 = off (files before version 8)"),
     # --- speed trim (controller_version 7) ----------------------------------------------------
     "speed_trim": Entry((0.0, 0.4, 0.1), (0.0, 0.0, 0.02), (0.6, 0.6, 0.5), "slope_sched",
                         doc="[gain, max, err_max] over speed x slope: at each touchdown past the "
@@ -296,6 +300,15 @@ def from_version6(old: dict[str, Any]) -> dict[str, np.ndarray]:
         trim = np.zeros(shapes()["speed_trim"])
         trim[..., 1:] = SPEC["speed_trim"].legacy[1:]
         out["speed_trim"] = trim
+    return out
+
+
+def from_version7(old: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A version-8 parameter dict from an older one (converted to version 7 first): the Smith
+    term of the latency predictor ``pred_smith`` off (0 at every speed knot), so it behaves bit
+    for bit as before."""
+    out = dict(old)
+    out.setdefault("pred_smith", np.zeros(shapes()["pred_smith"]))
     return out
 
 

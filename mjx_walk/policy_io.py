@@ -23,6 +23,9 @@ the joint state predicted that far ahead); files of versions 1-5 load with it of
 Version 7: a speed trim (``speed_trim``, over speed x slope knots: an integral of the step
 speed's error on the command the IP layer aims at); files of versions 1-6 load with it off
 (:func:`mjx_walk.params.from_version6`: the same behaviour, bit for bit).
+Version 8: the Smith term of the latency predictor (``pred_smith``, per speed knot: the
+prediction also counts the torques commanded and not yet acting); files of versions 1-7 load
+with it off (:func:`mjx_walk.params.from_version7`: the same behaviour, bit for bit).
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
@@ -51,13 +54,15 @@ FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for on
 # (tables over knots), the geometric fall check. 3: IP foot-placement tables with a slope axis.
 # 4: the back step (parameter ``back_step``). 5: push-off over speed x slope knots.
 # 6: the actuation-latency predictor (``pred_lead``). 7: the speed trim (``speed_trim``).
+# 8: the Smith term of the latency predictor (``pred_smith``).
 # Files without the key are version 1.
-CONTROLLER_VERSION = 7
+CONTROLLER_VERSION = 8
 # converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis),
 # versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged), versions 2-4
 # ``po_gain`` and ``po_phase`` on every slope knot (version 1's scalars: on every knot),
-# versions 1-5 ``pred_lead`` 0 (no prediction), versions 1-6 ``speed_trim`` gain 0 (no trim)
-RUNNABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
+# versions 1-5 ``pred_lead`` 0 (no prediction), versions 1-6 ``speed_trim`` gain 0 (no trim),
+# versions 1-7 ``pred_smith`` 0 (no Smith term)
+RUNNABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7, 8)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -173,6 +178,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         meta.setdefault("converted_from", f"controller_version {ver}")
     if ver < 7 and "speed_trim" not in data:
         data = P.from_version6(data)
+        meta.setdefault("converted_from", f"controller_version {ver}")
+    if ver < 8 and "pred_smith" not in data:
+        data = P.from_version7(data)
         meta.setdefault("converted_from", f"controller_version {ver}")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
     if controller == "descriptive+mlp":

@@ -111,7 +111,7 @@ def test_export_ip_tables_per_slope(tmp_path, capsys, slope_table_files):
     assert cli.main(["export", "--ip-tables", ",".join(files), "--out", str(out)]) == 0
     p, meta, _ = policy_io.load_policy(out)
     assert p["ip_mode"] == 1.0 and p["ip_theta_table"].shape == P.IP_TABLE_SHAPE
-    assert meta["controller_version"] == policy_io.CONTROLLER_VERSION == 7
+    assert meta["controller_version"] == policy_io.CONTROLLER_VERSION == 8
     for j, f in enumerate(files):
         np.testing.assert_array_equal(p["ip_theta_table"][:, j], np.load(f)["theta_table"])
     assert cli.main(["export", "--ip-tables", files[1], "--out", str(out)]) == 0

@@ -75,7 +75,8 @@ def _cs(**kw):
                 mid_done=np.asarray(True), omega_k=np.float64(1.0), theta_sw=np.float64(0.2),
                 push=np.float64(5.0), foot_x=np.float64(-0.1), back=np.asarray(False),
                 qd_prev=np.zeros((2, 3)), pitch_vel_prev=np.float64(0.0),
-                v_trim=np.float64(0.0), x_td=np.float64(-0.5))
+                v_trim=np.float64(0.0), x_td=np.float64(-0.5),
+                u_hist=np.zeros((controller.PRED_PERIODS + 1, 6)))
     base.update(kw)
     return controller.CtrlState(**base)
 
@@ -147,13 +148,14 @@ def test_latency_predictor_second_order_and_off_at_zero(default_params):
     a = np.clip((qd - prev) / dt, -controller.PRED_ACC_LIMIT, controller.PRED_ACC_LIMIT)
     assert a[1, 1] == controller.PRED_ACC_LIMIT and a[0, 0] == pytest.approx(25.0)
     for xp in (np, jnp):
-        p = {"pred_lead": xp.asarray(0.0)}
+        p = {"pred_lead": xp.asarray(0.0), "pred_smith": xp.asarray(0.0)}
         same = controller.predict(xp, p, cs, obs, dt)
         for f in ("q", "qd", "pitch", "pitch_vel"):
             want = np.asarray(xp.asarray(getattr(obs, f)))  # float32 under jax
             np.testing.assert_array_equal(np.asarray(getattr(same, f)), want)
         assert same.com is obs.com and same.ankle is obs.ankle  # the rest passes through
-        ahead = controller.predict(xp, {"pred_lead": xp.asarray(lead)}, cs, obs, dt)
+        ahead = controller.predict(xp, {"pred_lead": xp.asarray(lead),
+                                        "pred_smith": xp.asarray(0.0)}, cs, obs, dt)
         np.testing.assert_allclose(np.asarray(ahead.q), 0.1 + lead * qd + 0.5 * lead**2 * a,
                                    rtol=1e-5)
         np.testing.assert_allclose(np.asarray(ahead.qd), qd + lead * a, rtol=1e-5)
@@ -164,6 +166,60 @@ def test_latency_predictor_second_order_and_off_at_zero(default_params):
     _, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, 30.0)
     np.testing.assert_array_equal(cs2.qd_prev, qd)
     assert cs2.pitch_vel_prev == 0.4
+
+
+def test_smith_predictor_counts_the_torques_in_flight(default_params):
+    """``controller.predict`` with ``pred_smith`` s (controller_version 8), against an
+    independent period-by-period integration: over k = lead / dt periods the acceleration of
+    period j is the last period's (which acted under the command of k + 1 periods ago) plus
+    s * B (command in flight j - that command), B = SMITH_B in the stance/swing frame (right
+    stance here: the legs swap); s = 0 is the second-order predictor bit for bit; a different
+    lead counts a different number of torques; the step shifts its command into the history."""
+    dt = 0.004
+    qd = np.array([[1.0, -2.0, 0.5], [0.0, 3.0, -1.0]])
+    prev = np.array([[0.9, -2.0, 0.6], [0.0, 2.9, -1.0]])
+    obs = _obs(q=np.full((2, 3), 0.1), qd=qd, pitch=np.float64(0.05), pitch_vel=np.float64(0.4))
+    u = np.array([[5.0, -20.0, 3.0, 40.0, 10.0, -2.0], [1.0, -10.0, 2.0, 30.0, 0.0, 1.0],
+                  [-4.0, 0.0, 1.0, 10.0, -5.0, 0.0], [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]])
+    cs = _cs(stance=np.asarray(1), qd_prev=prev, pitch_vel_prev=np.float64(0.2), u_hist=u)
+    st = np.array([3, 4, 5, 0, 1, 2])  # right stance: stance leg = actuators 3-5
+    b = np.zeros((7, 6))
+    b[np.ix_(np.r_[st, 6], st)] = np.asarray(controller.SMITH_B)
+
+    def integrate(k, s):
+        x = np.r_[np.ravel(obs.q), obs.pitch]
+        v = np.r_[np.ravel(qd), obs.pitch_vel]
+        a_meas = (v - np.r_[np.ravel(prev), 0.2]) / dt
+        for j in range(k):  # u[r] was commanded r + 1 periods ago; u[k - 1 - j] acts in period j
+            a = a_meas + s * b @ (u[k - 1 - j] - u[k])
+            x, v = x + dt * v + 0.5 * dt * dt * a, v + dt * a
+        return x, v
+
+    for xp in (np, jnp):
+        def view(lead, s, c=cs, xp=xp):
+            o = controller.predict(xp, {"pred_lead": xp.asarray(lead),
+                                        "pred_smith": xp.asarray(s)}, c, obs, dt)
+            return (np.r_[np.ravel(np.asarray(o.q)), float(o.pitch)],
+                    np.r_[np.ravel(np.asarray(o.qd)), float(o.pitch_vel)])
+
+        for k, s in ((2, 0.6), (3, 1.0), (1, 0.5), (2, 0.0)):
+            x, v = view(k * dt, s)
+            xw, vw = integrate(k, s)
+            np.testing.assert_allclose(x, xw, rtol=1e-5, atol=1e-7)
+            np.testing.assert_allclose(v, vw, rtol=1e-5, atol=1e-6)
+        x0, v0 = view(2 * dt, 0.0)
+        x1, v1 = view(2 * dt, 0.6)
+        assert np.abs(v1 - v0).max() > 1e-3  # the torques in flight move the prediction
+        # the same torques with the left leg in stance: another frame, another prediction
+        assert np.abs(view(2 * dt, 0.6, cs._replace(stance=np.asarray(0)))[1] - v1).max() > 1e-4
+    plain = controller.predict(np, {"pred_lead": 0.008, "pred_smith": 0.0}, cs, obs, dt)
+    old = controller.predict(np, {"pred_lead": 0.008, "pred_smith": 0.0},
+                             cs._replace(u_hist=np.zeros_like(u)), obs, dt)
+    for f in ("q", "qd", "pitch", "pitch_vel"):  # s = 0: the history has no effect
+        np.testing.assert_array_equal(getattr(plain, f), getattr(old, f))
+    pc = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
+    ctrl, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, 30.0)
+    np.testing.assert_array_equal(cs2.u_hist, np.r_[np.asarray(ctrl)[None], u[:-1]])
 
 
 def test_speed_trim_integrates_step_speed_error_from_the_fourth_touchdown(default_params):

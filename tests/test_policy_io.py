@@ -75,7 +75,7 @@ def _good(default_params):
     (lambda a: a.update(meta_json=np.array("{not json")), "meta_json is not JSON"),
     (lambda a: a.pop("torso"), "missing parameter 'torso'"),
     (lambda a: a.update(meta_json=np.array('{"model_hash": "0000"}')), "model 0000"),
-    (lambda a: a.update(meta_json=np.array('{"controller_version": 8}')), "controller_version 8"),
+    (lambda a: a.update(meta_json=np.array('{"controller_version": 9}')), "controller_version 9"),
     (lambda a: a.update(torso=np.zeros(3)), "has shape"),
     (lambda a: a.update(fp_gain=np.full(P.NV, np.nan)), "non-finite"),
     (lambda a: a.update(extra=np.zeros(2)), "unknown parameter 'extra'"),
@@ -131,7 +131,7 @@ def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
     # re-saved, it is a current-version file and loads unconverted
     policy_io.save_policy(path, params, meta)
     again, meta3, _ = policy_io.load_policy(path)
-    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 7
+    assert meta3["controller_version"] == policy_io.CONTROLLER_VERSION == 8
     assert "converted_from" not in meta3
     np.testing.assert_array_equal(again["ip_theta_table"], params["ip_theta_table"])
     shipped, meta_s, _ = policy_io.load_policy(policy_io.SHIPPED)  # written by this version
@@ -226,7 +226,8 @@ def test_knot_indices_round_and_refuse_off_knot_values():
 def test_version_4_push_off_gain_loads_with_a_slope_axis(tmp_path, default_params):
     """A version-4 file's per-speed ``po_gain`` (NV,) loads as (NV, NS), the same on every slope
     knot, with the version-6 latency predictor off (``pred_lead`` 0) and the version-7 speed
-    trim off (``speed_trim`` gain 0 on every knot), and the controller reads
+    trim off (``speed_trim`` gain 0 on every knot), the version-8 Smith term off
+    (``pred_smith`` 0), and the controller reads
     bit for bit the old scheduled gain on any command (numpy and jax); a version-5 gain that
     differs by slope is bilinear: the level column on level ground, the mean of the 0 and
     +10 deg columns at +5 deg, the +10 column beyond +10 deg."""
@@ -236,7 +237,7 @@ def test_version_4_push_off_gain_loads_with_a_slope_axis(tmp_path, default_param
     g4 = rng.uniform(0.0, 8.0, P.NV)
     path = tmp_path / "v4.npz"
     v4 = {k: a for k, a in _good(default_params).items()
-          if k not in ("pred_lead", "speed_trim")}  # no predictor, no trim
+          if k not in ("pred_lead", "speed_trim", "pred_smith")}  # no predictor, no trim
     _write(path, dict(v4, po_gain=g4, meta_json=np.array(json.dumps({"controller_version": 4}))))
     params, meta, _ = policy_io.load_policy(path)
     assert meta["converted_from"] == "controller_version 4"
@@ -259,6 +260,7 @@ def test_version_4_push_off_gain_loads_with_a_slope_axis(tmp_path, default_param
     assert not params["pred_lead"].any() and params["pred_lead"].shape == (P.NV,)  # off
     assert params["speed_trim"].shape == (P.NV, P.NS, 3)
     assert not params["speed_trim"][..., 0].any()  # trim gain 0: off
+    assert not params["pred_smith"].any() and params["pred_smith"].shape == (P.NV,)  # off
     policy_io.save_policy(path, p5, {})
     again, meta5, _ = policy_io.load_policy(path)
     assert "converted_from" not in meta5
