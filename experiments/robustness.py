@@ -5,10 +5,14 @@
    range and all drawn at random per run (mass x0.85-1.15, friction 0.5-1.2, 8 ms actuation
    delay, 0.02 rad observation noise);
 3. 60 s walks on every grid cell;
-4. step-ups and step-downs of up to 5 cm at 0.6-1.2 m/s (``--terrain``, plain MuJoCo).
+4. step-ups and step-downs of up to 5 cm at 0.6-1.2 m/s (``--terrain``, plain MuJoCo);
+5. the policy for a robot of known 8 ms actuation latency (``checkpoints/latency_8ms.npz``:
+   its latency predictor, with the Smith term, set to 8 ms) under section 2's combined
+   variation and under delays that are not its latency.
 
     python experiments/robustness.py [--policy checkpoints/default.npz] [--out experiments/results]
-        [--only basins,variations,long,terrain] [--reuse] [--workers 2]
+        [--only basins,variations,long,terrain,latency] [--reuse] [--workers 2]
+        [--latency-policy checkpoints/latency_8ms.npz]
 
 Each section is saved as soon as it finishes under ``OUT/robustness_parts/`` (a local cache,
 not committed; ``--reuse`` keeps the saved sections, from there or from
@@ -21,6 +25,7 @@ not committed; ``--reuse`` keeps the saved sections, from there or from
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -56,6 +61,16 @@ VARIATIONS = {
         "--mass-scale", "0.85:1.15", "--friction", "0.5:1.2", "--obs-noise", "0.02"],
 }
 VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
+LATENCY_POLICY = "checkpoints/latency_8ms.npz"
+# The latency policy under the issue's combined variation (its target), its own latency alone,
+# and delays it was not set for (its predictor then mispredicts).
+LATENCY_VARIATIONS = {
+    "all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)":
+        VARIATIONS["all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)"],
+    "delay 8 ms": ["--delay-ms", "8"],
+    "delay 4 ms (not its latency)": ["--delay-ms", "4"],
+    "no delay (not its latency)": [],
+}
 LONG_DURATION = 60.0
 
 
@@ -153,10 +168,21 @@ def section_terrain(policy: str, workers: int) -> dict:
     return {"terrain": out}
 
 
+def section_latency(policy: str, workers: int, latency_policy: str = LATENCY_POLICY) -> dict:
+    """Section 5: ``latency_policy`` (not ``policy``) under :data:`LATENCY_VARIATIONS`."""
+    out = {}
+    for name, extra in LATENCY_VARIATIONS.items():
+        print(f"  latency policy, {name}", flush=True)
+        runs, wall = run_grid(latency_policy, extra, VARIATION_DURATION, workers)
+        out[name] = {"flags": extra, "duration_s": VARIATION_DURATION, "wall_s": wall,
+                     "success": _success(runs), "runs": runs}
+    return {"latency": {"policy": latency_policy, "variations": out}}
+
+
 SECTION_KEYS = {"basins": "basins", "variations": "variations", "long": "long",
-                "terrain": "terrain"}
+                "terrain": "terrain", "latency": "latency"}
 SECTIONS = {"basins": section_basins, "variations": section_variations, "long": section_long,
-            "terrain": section_terrain}
+            "terrain": section_terrain, "latency": section_latency}
 
 
 # ---- report ------------------------------------------------------------------------------------
@@ -275,6 +301,22 @@ def write_report(out: Path, data: dict) -> None:
                "without a fall.", ""]
     else:
         md += ["## Step terrain", "", "Not measured in this report.", ""]
+    if data.get("latency"):
+        L = data["latency"]
+        md += ["## A policy for a robot of known latency (8 ms)", "",
+               f"`{L['policy']}`: the shipped policy's tables with its joint loops softened and "
+               "the latency predictor (`pred_lead` 8 ms, with the Smith term `pred_smith`: the "
+               "prediction counts the torques commanded and not yet acting) set per speed knot "
+               "(`experiments/results/smith_2026-12-18/`). The robot's latency is a property "
+               "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
+               "without. Same grid and acceptance as above.", "",
+               "| condition | accepted | no fall | wall (s) |", "|---|---|---|---|"]
+        for name, v in L["variations"].items():
+            s = v["success"]
+            md.append(f"| {name} | {s['accepted']}/{s['runs']} ({s['accepted_pct']:.0f} %) | "
+                      f"{s['no_fall']}/{s['runs']} ({s['no_fall_pct']:.0f} %) | "
+                      f"{v['wall_s']:.0f} |")
+        md += [""]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "
@@ -331,7 +373,10 @@ def main() -> None:
     ap.add_argument("--only", default=",".join(SECTIONS))
     ap.add_argument("--reuse", action="store_true", help="keep saved sections")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--latency-policy", default=LATENCY_POLICY,
+                    help="the policy of section 'latency' (a robot of 8 ms actuation latency)")
     a = ap.parse_args()
+    SECTIONS["latency"] = functools.partial(section_latency, latency_policy=a.latency_policy)
     out = Path(a.out)
     parts = out / "robustness_parts"
     parts.mkdir(parents=True, exist_ok=True)

@@ -394,3 +394,24 @@ def test_latency_predictor_walks_8ms_delay_where_measured_rates_fall(runner):
                             10.0, policy="predicted")
     assert metrics.acceptance(r4), {k: r4[k] for k in ("fell", "fall_time_s", "mean_speed",
                                                        "mean_stance_knee_deg")}
+
+
+def test_smith_predictor_walks_8ms_delay_where_the_second_order_predictor_falls(runner):
+    """Issue 13, item 2: the Smith term of the latency predictor (``pred_smith``,
+    controller_version 8). The shipped policy with its PD gains halved and the predictor at the
+    delay (8 ms, ``experiments/results/smith_2026-12-18/rows_v1.npz``) walks 10 s at 1.0 m/s
+    on level ground under an 8 ms delay, accepted as on the grid; the same policy with the Smith
+    term off (the second-order predictor alone, the same 8 ms lead) falls there (the shipped
+    policy, stiff loops and no predictor, walks 0/50 of the grid at 8 ms:
+    ``experiments/results/robustness.md``)."""
+    from mjx_walk import cpu, metrics
+
+    scn = scenario.make(1.0, 0.0, None, "walking", 0, delay_ms=8.0)
+    p = load_policy("experiments/results/smith_2026-12-18/rows_v1.npz")[0]
+    assert (p["pred_lead"] == 0.008).all() and (p["pred_smith"] > 0).all()
+    on, _ = cpu.replay_json(runner, p, scn, 10.0, policy="smith")
+    assert metrics.acceptance(on), {k: on[k] for k in ("fell", "fall_time_s", "mean_speed",
+                                                       "mean_stance_knee_deg")}
+    off, _ = cpu.replay_json(runner, dict(p, pred_smith=np.zeros_like(p["pred_smith"])), scn,
+                             10.0, policy="second order")
+    assert off["fell"]

@@ -46,11 +46,25 @@ GAINS = tuple(float(x) for x in os.environ.get("GAINS", "1,1").split(","))
 # BMODE: "mean" (B.json's B_mean), "diag" (its diagonal only), "reg" (B_reg.json: the
 # regression of the change of finite-difference acceleration on the change of torque)
 BMODE = os.environ.get("BMODE", "mean")
+# KNEE=KP,KD: the stance-knee group (knee_pd) scaled by these instead of GAINS;
+# OVR="GROUP:KP,KD;GROUP:KP,KD": any group so
+KNEE = os.environ.get("KNEE")
+OVR = {g: tuple(float(x) for x in v.split(","))
+       for g, _, v in (t.partition(":") for t in os.environ.get("OVR", "").split(";") if t)}
 GROUPS = ("torso_pd", "swing_hip_pd", "knee_pd", "swing_knee_pd", "ankle_pd")
 # DRAW: the numpy seed of the per-cell draws of "all" (default 0); LIB=1: no wrapping, the
 # policy's own pred_lead / pred_smith through the library's predictor (controller_version 8)
 DRAW = int(os.environ.get("DRAW", "0"))
 LIB = os.environ.get("LIB", "0") == "1"
+# ACC=0: no finite-difference acceleration (the acceleration under the torque acting over the
+# last period taken as 0; only the torques in flight accelerate the prediction)
+ACC = int(os.environ.get("ACC", "1"))
+# ACCWIN=2: the acceleration over the last two periods (half the noise; it acted under the mean
+# of the commands of k + 1 and k + 2 periods ago)
+ACCWIN = int(os.environ.get("ACCWIN", "1"))
+# HOLD=1 (a diagnostic of the benchmark's start, not its conditions): the delay line starts
+# full of the first command instead of zero torque (the robot held before the episode)
+HOLD = os.environ.get("HOLD", "0") == "1"
 ACC_LIMIT = 200.0
 _S = {}
 
@@ -143,8 +157,10 @@ def work(a):
         _S["runner"] = cpu.Runner()
         p = {k: np.array(v, dtype=np.float64) for k, v in load_policy(POLICY)[0].items()}
         for k in GROUPS:
-            p[k][..., 0] *= GAINS[0]
-            p[k][..., 1] *= GAINS[1]
+            g = tuple(float(x) for x in KNEE.split(",")) if KNEE and k == "knee_pd" else GAINS
+            g = OVR.get(k, g)
+            p[k][..., 0] *= g[0]
+            p[k][..., 1] *= g[1]
         _S["p"] = p
         _S["step"] = controller.step
         if BMODE == "reg":
@@ -156,7 +172,8 @@ def work(a):
         _S["B"] = BSCALE * b
     B = _S["B"]
     k = int(lead)
-    hist = [np.zeros(6) for _ in range(k + 1)]  # hist[-1] = u_{i-1}, ..., hist[-(k+1)] = u_{i-1-k}
+    hist = [np.zeros(6) for _ in range(k + 2)]
+    vh = []  # the rates seen at the last two control steps (ACCWIN=2)  # hist[-1] = u_{i-1}, ..., hist[-(k+1)] = u_{i-1-k}
 
     def predict(xp, p, cs, obs, dt):
         if k == 0:
@@ -164,12 +181,16 @@ def work(a):
         x = np.r_[np.ravel(obs.q), obs.pitch]
         xd = np.r_[np.ravel(obs.qd), obs.pitch_vel]
         xd_prev = np.r_[np.ravel(cs.qd_prev), cs.pitch_vel_prev]
-        a_meas = np.clip((xd - xd_prev) / dt, -ACC_LIMIT, ACC_LIMIT)
+        a_meas = ACC * np.clip((xd - xd_prev) / dt, -ACC_LIMIT, ACC_LIMIT)
+        if ACCWIN == 2 and len(vh) == 2:
+            a_meas = ACC * np.clip((xd - vh[0]) / (2 * dt), -ACC_LIMIT, ACC_LIMIT)
         f = frame(int(cs.stance))
         b_act = np.zeros((7, 6))  # actuator-order rows (joints, pitch) and columns
         rows = np.r_[f, 6]
         b_act[np.ix_(rows, f)] = B
         u_old = hist[-(k + 1)]  # acted over the last period (a_meas)
+        if ACCWIN == 2:
+            u_old = 0.5 * (hist[-(k + 1)] + hist[-(k + 2)])
         for j in range(k):
             a = a_meas + b_act @ (hist[-k + j] - u_old)
             x = x + dt * xd + 0.5 * dt * dt * a
@@ -182,8 +203,21 @@ def work(a):
         ctrl, cs2, info = _S["step"](xp, p, cs, obs, v_des, slope, dt, mass)
         hist.append(np.asarray(ctrl, float).copy())
         del hist[0]
+        vh.append(np.r_[np.ravel(obs.qd), obs.pitch_vel])
+        del vh[:-2]
         return ctrl, cs2, info
 
+    if HOLD and "delay" not in _S:
+        from mjx_walk import variation
+
+        _S["delay"] = variation.delay
+
+        def held(xp, hist, ctrl, k):
+            if not np.any(hist):
+                hist = np.repeat(np.asarray(ctrl, float)[None], hist.shape[0], axis=0)
+            return _S["delay"](xp, hist, ctrl, k)
+
+        variation.delay = held
     if not LIB:
         controller.step = step
         controller.predict = predict
@@ -210,6 +244,11 @@ def main():
                 "seed": SEED,
                 "draw": DRAW,
                 "lib": LIB,
+                "acc": ACC,
+                "accwin": ACCWIN,
+                "knee": KNEE,
+                "ovr": os.environ.get("OVR"),
+                "hold": HOLD,
                 "policy": POLICY,
                 "accepted": sum(r[0] for r in res),
                 "no_fall": sum(r[1] for r in res),
