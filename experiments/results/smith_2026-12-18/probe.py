@@ -49,8 +49,10 @@ BMODE = os.environ.get("BMODE", "mean")
 # KNEE=KP,KD: the stance-knee group (knee_pd) scaled by these instead of GAINS;
 # OVR="GROUP:KP,KD;GROUP:KP,KD": any group so
 KNEE = os.environ.get("KNEE")
-OVR = {g: tuple(float(x) for x in v.split(","))
-       for g, _, v in (t.partition(":") for t in os.environ.get("OVR", "").split(";") if t)}
+OVR = {
+    g: tuple(float(x) for x in v.split(","))
+    for g, _, v in (t.partition(":") for t in os.environ.get("OVR", "").split(";") if t)
+}
 GROUPS = ("torso_pd", "swing_hip_pd", "knee_pd", "swing_knee_pd", "ankle_pd")
 # DRAW: the numpy seed of the per-cell draws of "all" (default 0); LIB=1: no wrapping, the
 # policy's own pred_lead / pred_smith through the library's predictor (controller_version 8)
@@ -172,8 +174,8 @@ def work(a):
         _S["B"] = BSCALE * b
     B = _S["B"]
     k = int(lead)
-    hist = [np.zeros(6) for _ in range(k + 2)]
-    vh = []  # the rates seen at the last two control steps (ACCWIN=2)  # hist[-1] = u_{i-1}, ..., hist[-(k+1)] = u_{i-1-k}
+    hist = [np.zeros(6) for _ in range(k + 2)]  # hist[-1] = u_{i-1}, ..., hist[-(k+2)] = u_{i-2-k}
+    vh = []  # the rates seen at the last two control steps (ACCWIN=2)
 
     def predict(xp, p, cs, obs, dt):
         if k == 0:

@@ -21,14 +21,18 @@ def main():
         print(f"| {g[0]:g} | " + " | ".join(pick(cond="8", gains=g, bscale=b) for b in bs) + " |")
     print()
     gs = ([0.35, 0.35], [0.4, 0.3], [0.5, 0.35], [0.5, 0.5], [0.7, 0.5], [0.7, 0.7])
-    print("| kp x, kd x | " + " | ".join(f"s = {b:g}, draws 0 / 1 / 2" for b in (0.45, 0.6, 0.75))
-          + " |")
+    print(
+        "| kp x, kd x | "
+        + " | ".join(f"s = {b:g}, draws 0 / 1 / 2" for b in (0.45, 0.6, 0.75))
+        + " |"
+    )
     print("|---|---|---|---|")
     for g in gs:
         cells = []
         for b in (0.45, 0.6, 0.75):
-            cells.append(", ".join(pick(cond="all", gains=g, bscale=b, draw=d, seed=d)
-                                   for d in (0, 1, 2)))
+            cells.append(
+                ", ".join(pick(cond="all", gains=g, bscale=b, draw=d, seed=d) for d in (0, 1, 2))
+            )
         print(f"| {g[0]:g}, {g[1]:g} | " + " | ".join(cells) + " |")
     print()
     g, b = [0.5, 0.5], 0.6
@@ -48,8 +52,10 @@ def main():
     print("| variant (gains x0.5, s = 0.6) | 8 ms | all four, draw 0 |")
     print("|---|---|---|")
     for name, kw in rows:
-        print(f"| {name} | {pick(cond='8', gains=g, bscale=b, **kw)} | "
-              f"{pick(cond='all', gains=g, bscale=b, **kw)} |")
+        print(
+            f"| {name} | {pick(cond='8', gains=g, bscale=b, **kw)} | "
+            f"{pick(cond='all', gains=g, bscale=b, **kw)} |"
+        )
 
 
 if __name__ == "__main__":
