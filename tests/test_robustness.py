@@ -101,15 +101,18 @@ def test_delay_and_noise_same_in_numpy_and_jax():
 
 
 def test_mjx_variations_match_cpu(runner, policy):
-    """Mass, friction and noise per environment in ONE compiled batch agree with plain MuJoCo."""
+    """Mass, friction and noise per environment in ONE compiled batch agree with plain MuJoCo;
+    so does the latency policy's Smith predictor (``pred_smith``, controller_version 8) under
+    its 8 ms delay (the second policy of the batch)."""
     from mjx_walk import rollout
 
+    smith = load_policy("experiments/results/smith_2026-12-18/rows_v1.npz")[0]
     cells = [scenario.make(0.65, 0, None, "walking", 0, mass_scale=1.15, friction=0.6),
              scenario.make(0.65, 0, None, "walking", 1, mass_scale=0.85, obs_noise=0.02),
              scenario.make(0.65, 0, None, "walking", 0, delay_ms=8),
              scenario.make(0.65, 0, None, "walking", 0)]
-    res = rollout.evaluate({k: v[None] for k, v in policy.items()}, scenario.stack(cells), 1.0,
-                           vary=True)
+    pop = {k: np.stack([policy[k], smith[k]]) for k in policy}
+    res = rollout.evaluate(pop, scenario.stack(cells), 1.0, vary=True)
     dist = [float(res["distance"][0, i]) for i in range(len(cells))]
     for i, c in enumerate(cells):
         out, _, _ = runner.run(policy, c, 1.0)
@@ -117,6 +120,10 @@ def test_mjx_variations_match_cpu(runner, policy):
         assert dist[i] == pytest.approx(out["distance"], abs=1e-3 if i == 2 else 1e-4), i
         assert int(res["steps"][0, i]) == out["steps"]
     assert min(abs(dist[3] - d) for d in dist[:3]) > 1e-4  # every variation changed the run
+    out, _, _ = runner.run(smith, cells[2], 1.0)
+    assert float(res["distance"][1, 2]) == pytest.approx(out["distance"], abs=1e-4)
+    assert int(res["steps"][1, 2]) == out["steps"] and not out["fell"]
+    assert abs(float(res["distance"][1, 2]) - dist[2]) > 1e-3  # another policy, another run
 
 
 def test_replay_json_records_variation(tmp_path):
