@@ -306,8 +306,10 @@ def write_report(out: Path, data: dict) -> None:
         md += ["## A policy for a robot of known latency (8 ms)", "",
                f"`{L['policy']}`: the shipped policy's tables with its joint loops softened and "
                "the latency predictor (`pred_lead` 8 ms, with the Smith term `pred_smith`: the "
-               "prediction counts the torques commanded and not yet acting) set per speed knot "
-               "(`experiments/results/smith_2026-12-18/`). The robot's latency is a property "
+               "prediction counts the torques commanded and not yet acting) set per speed knot, "
+               "then torso lean, step angle and stance knee nudged at 15 knot cells under the "
+               "combined variation (`experiments/seed_sweep.py --stage 3 --vary latency`; "
+               "`experiments/results/smith_2026-12-18/`). The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
                "| condition | accepted | no fall | wall (s) |", "|---|---|---|---|"]
@@ -316,7 +318,7 @@ def write_report(out: Path, data: dict) -> None:
             md.append(f"| {name} | {s['accepted']}/{s['runs']} ({s['accepted_pct']:.0f} %) | "
                       f"{s['no_fall']}/{s['runs']} ({s['no_fall_pct']:.0f} %) | "
                       f"{v['wall_s']:.0f} |")
-        md += [""]
+        md += ["", "Target: >= 95 % of cells under all four at once (the first row).", ""]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "

@@ -8,8 +8,8 @@ stance-knee target, from a walking and a rest start, in plain MuJoCo (one proces
 keeps the combination with the best ES fitness (``mjx_walk.optim.fitness``, default weights).
 
     python experiments/seed_sweep.py --base POLICY.npz --out experiments/results/seed_sweep
-        [--stage 1|2] [--only-failing PREVIOUS/sweep.json] [--knots 1.6:-10,...] [--duration 8]
-        [--workers 2]
+        [--stage 1|2|3|4|5] [--only-failing PREVIOUS/sweep.json] [--knots 1.6:-10,...]
+        [--duration 8] [--workers 2] [--vary latency]
 
 Writes ``OUT/sweep.json`` (every run) and ``OUT/policy.npz`` (the base with the chosen values).
 """
@@ -37,18 +37,36 @@ STAGES = {
     # 2: where stage 1 left knots unaccepted: torso lean x ankle bias x step angle nudges
     2: {"torso": ("add", (-0.1, 0.0, 0.1, 0.2)), "vel_bias": ("add", (-10.0, 0.0, 10.0)),
         "step_angle": ("add", (-0.05, 0.0, 0.05))},
+    # 3 (for --vary latency): torso lean x step angle x stance knee nudges
+    3: {"torso": ("add", (-0.1, 0.0, 0.1)), "step_angle": ("add", (-0.05, 0.0, 0.05)),
+        "st_knee": ("add", (0.0, 0.05))},
+    # 4 (for --vary latency, uphill knots): a smaller torso lean x ankle bias x step angle
+    4: {"torso": ("add", (-0.3, -0.2, -0.1, 0.0)), "vel_bias": ("add", (-10.0, 0.0, 10.0)),
+        "step_angle": ("add", (-0.05, 0.0, 0.05))},
+    # 5 (for --vary latency, uphill knots that walk slow): the speed trim ([gain, max, error
+    # clip]; the first is off) x push-off gain x step angle nudges
+    5: {"speed_trim": ("set", ((0.0, 0.4, 0.1), (0.2, 0.6, 0.2), (0.4, 0.6, 0.3))),
+        "po_gain": ("add", (0.0, 1.5)), "step_angle": ("add", (0.0, 0.05))},
 }
 STARTS = (("walking", 0), ("rest", 1))
+# --vary latency: issue 13's combined variation (8 ms delay, observation noise 0.02, mass
+# x U(0.85, 1.15) and friction U(0.5, 1.2) drawn per knot and run), three walking starts
+VARY_STARTS = (("walking", 0), ("walking", 1), ("walking", 2))
 
 
 def _job(args):
     from mjx_walk import cpu
 
-    base, i, j, combo, start, seed, duration = args
+    base, i, j, combo, start, seed, duration, vary = args
     p = _apply(base, i, j, combo)
     v, s = P.SPEED_KNOTS[i], P.SLOPE_KNOTS_DEG[j]
-    r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed), duration,
-                           policy="sweep")
+    kw = {}
+    if vary == "latency":  # the same draw for every candidate of a knot and run
+        u = np.random.default_rng(1000 * i + 10 * j + seed).uniform(size=2)
+        kw = dict(mass_scale=0.85 + 0.3 * u[0], friction=0.5 + 0.7 * u[1], delay_ms=8.0,
+                  obs_noise=0.02)
+    r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed, **kw),
+                           duration, policy="sweep")
     keep = ("fell", "fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
             "cadence_steps_per_s", "mean_step_length_m", "torque_use", "torque_chatter",
             "speed_cmd", "slope_deg")
@@ -93,6 +111,9 @@ def main() -> None:
     ap.add_argument("--only-failing", default=None,
                     help="sweep.json of an earlier stage (or a grid_results grid.json): sweep "
                          "only the knots with unaccepted runs")
+    ap.add_argument("--vary", default=None, choices=["latency"],
+                    help="latency: every run under 8 ms delay, noise 0.02 and a mass and "
+                         "friction draw (three walking starts per knot)")
     ap.add_argument("--knots", default=None,
                     help="sweep only these knots, SPEED:SLOPE_DEG[,...] (e.g. 1.6:-10,1.6:10)")
     a = ap.parse_args()
@@ -115,8 +136,9 @@ def main() -> None:
             raise SystemExit(f"--knots: {a.knots!r} is not SPEED:SLOPE pairs on the knots "
                              f"{P.SPEED_KNOTS} x {P.SLOPE_KNOTS_DEG}") from None
     cands = combos(a.stage) + [()]  # () = keep the base: a pick is never worse than it
-    jobs = [(base, i, j, c, st, seed, a.duration) for i, j in knots for c in cands
-            for st, seed in STARTS]
+    starts = VARY_STARTS if a.vary else STARTS
+    jobs = [(base, i, j, c, st, seed, a.duration, a.vary) for i, j in knots for c in cands
+            for st, seed in starts]
     t0 = time.perf_counter()
     with get_context("spawn").Pool(a.workers, initializer=_init) as pool:
         runs = pool.map(_job, jobs, chunksize=4)
@@ -134,19 +156,21 @@ def main() -> None:
         chosen = _apply(chosen, i, j, c)
         picks.append({"speed": P.SPEED_KNOTS[i], "slope_deg": P.SLOPE_KNOTS_DEG[j],
                       "combo": [list(x) for x in c], "score": sc, "accepted": n_ok,
-                      "of": len(STARTS)})
+                      "of": len(starts)})
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     policy_io.atomic_write_text(out / "sweep.json", json.dumps(
-        {"base": a.base, "stage": a.stage, "duration_s": a.duration, "runs": len(runs),
+        {"base": a.base, "stage": a.stage, "vary": a.vary, "duration_s": a.duration,
+         "runs": len(runs),
          "wall_s": round(wall, 1), "picks": picks, "all": runs}, indent=1))
     policy_io.save_policy(out / "policy.npz", chosen, dict(
         {k: meta[k] for k in meta if k in ("optimiser", "seed", "fitness", "grid")},
-        note=f"seed sweep stage {a.stage} ({', '.join(STAGES[a.stage])}) on {a.base}"))
+        note=f"seed sweep stage {a.stage} ({', '.join(STAGES[a.stage])}) on {a.base}"
+        + (f", under --vary {a.vary}" if a.vary else "")))
     for pk in picks:
         print(pk)
     print(f"{len(runs)} runs, {wall:.0f} s; accepted picks: "
-          f"{sum(pk['accepted'] for pk in picks)}/{len(picks) * len(STARTS)}")
+          f"{sum(pk['accepted'] for pk in picks)}/{len(picks) * len(starts)}")
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def test_mjx_variations_match_cpu(runner, policy):
     its 8 ms delay (the second policy of the batch)."""
     from mjx_walk import rollout
 
-    smith = load_policy("experiments/results/smith_2026-12-18/rows_v1.npz")[0]
+    smith = load_policy("checkpoints/latency_8ms.npz")[0]
     cells = [scenario.make(0.65, 0, None, "walking", 0, mass_scale=1.15, friction=0.6),
              scenario.make(0.65, 0, None, "walking", 1, mass_scale=0.85, obs_noise=0.02),
              scenario.make(0.65, 0, None, "walking", 0, delay_ms=8),
@@ -405,16 +405,15 @@ def test_latency_predictor_walks_8ms_delay_where_measured_rates_fall(runner):
 
 def test_smith_predictor_walks_8ms_delay_where_the_second_order_predictor_falls(runner):
     """Issue 13, item 2: the Smith term of the latency predictor (``pred_smith``,
-    controller_version 8). The shipped policy with its PD gains halved and the predictor at the
-    delay (8 ms, ``experiments/results/smith_2026-12-18/rows_v1.npz``) walks 10 s at 1.0 m/s
-    on level ground under an 8 ms delay, accepted as on the grid; the same policy with the Smith
-    term off (the second-order predictor alone, the same 8 ms lead) falls there (the shipped
-    policy, stiff loops and no predictor, walks 0/50 of the grid at 8 ms:
-    ``experiments/results/robustness.md``)."""
+    controller_version 8). The latency policy (``checkpoints/latency_8ms.npz``: the shipped
+    tables, softer PD gains, the predictor at the robot's 8 ms) walks 10 s at 1.0 m/s on level
+    ground under an 8 ms delay, accepted as on the grid; the same policy with the Smith term off
+    (the second-order predictor alone, the same 8 ms lead) falls there
+    (``experiments/results/smith_2026-12-18/``)."""
     from mjx_walk import cpu, metrics
 
     scn = scenario.make(1.0, 0.0, None, "walking", 0, delay_ms=8.0)
-    p = load_policy("experiments/results/smith_2026-12-18/rows_v1.npz")[0]
+    p = load_policy("checkpoints/latency_8ms.npz")[0]
     assert (p["pred_lead"] == 0.008).all() and (p["pred_smith"] > 0).all()
     on, _ = cpu.replay_json(runner, p, scn, 10.0, policy="smith")
     assert metrics.acceptance(on), {k: on[k] for k in ("fell", "fall_time_s", "mean_speed",
@@ -422,3 +421,23 @@ def test_smith_predictor_walks_8ms_delay_where_the_second_order_predictor_falls(
     off, _ = cpu.replay_json(runner, dict(p, pred_smith=np.zeros_like(p["pred_smith"])), scn,
                              10.0, policy="second order")
     assert off["fell"]
+
+
+def test_latency_policy_walks_the_combined_variation_where_the_shipped_policy_falls(runner,
+                                                                                    policy):
+    """Issue 13, item 2, on six cells (0.4-1.6 m/s, -5..+5 deg) under all four variations at
+    once (mass x0.9, friction 0.6, 8 ms delay, observation noise 0.02): the latency policy
+    walks every one 10 s, accepted as on the grid; the shipped policy falls in every one, and
+    so does the latency policy with its Smith term off. (The whole grid:
+    ``experiments/results/robustness.md``, section "A policy for a robot of known latency".)"""
+    from mjx_walk import cpu, metrics
+
+    lat = load_policy("checkpoints/latency_8ms.npz")[0]
+    off = dict(lat, pred_smith=np.zeros_like(lat["pred_smith"]))
+    for v, s in [(1.0, 0.0), (0.6, 0.0), (1.2, -5.0), (0.8, 5.0), (1.6, -5.0), (0.4, 0.0)]:
+        scn = scenario.make(v, s, None, "walking", 0, mass_scale=0.9, friction=0.6,
+                            delay_ms=8.0, obs_noise=0.02)
+        r, _ = cpu.replay_json(runner, lat, scn, 10.0, policy="latency")
+        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed")})
+        for other in (policy, off):
+            assert cpu.replay_json(runner, other, scn, 10.0, policy="other")[0]["fell"], (v, s)
