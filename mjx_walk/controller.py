@@ -29,6 +29,8 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
 from mjx_walk.arrays import cond
@@ -203,11 +205,23 @@ def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
     acc = xp.clip((obs.qd - cs.qd_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
     acc_p = xp.clip((obs.pitch_vel - cs.pitch_vel_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
     h = 0.5 * lead * lead
-    # Smith term, in actuator order: rows the 6 joints and the pitch, columns the 6 torques
-    b0 = xp.asarray(SMITH_B)
-    swap = xp.asarray([3, 4, 5, 0, 1, 2])
-    b1 = xp.concatenate([b0[:6][swap][:, swap], b0[6:][:, swap]])
-    b_act = xp.where(cs.stance == 0, b0, b1)
+    dx, dv = cond(xp, p["pred_smith"] != 0.0, lambda: _smith(xp, p, cs, lead, dt),
+                  lambda: (xp.zeros(7), xp.zeros(7)))  # numpy skips the term when it is off
+    return obs._replace(q=obs.q + lead * obs.qd + h * acc + dx[:6].reshape(2, 3),
+                        qd=obs.qd + lead * acc + dv[:6].reshape(2, 3),
+                        pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p + dx[6],
+                        pitch_vel=obs.pitch_vel + lead * acc_p + dv[6])
+
+
+_B_LEFT = np.asarray(SMITH_B)  # left leg in stance: the stance/swing frame is actuator order
+_SWAP = np.array([3, 4, 5, 0, 1, 2])
+_B_RIGHT = np.concatenate([_B_LEFT[:6][_SWAP][:, _SWAP], _B_LEFT[6:][:, _SWAP]])
+
+
+def _smith(xp, p: dict, cs: CtrlState, lead, dt: float):
+    """The Smith term of :func:`predict`: the change of the predicted angles (and pitch) and
+    rates, ``(dx, dv)`` of shape (7,), that the torques in flight make over the lead."""
+    b_act = xp.where(cs.stance == 0, xp.asarray(_B_LEFT), xp.asarray(_B_RIGHT))
     k = xp.round(lead / dt)
     rows = xp.arange(PRED_PERIODS + 1)
     u_old = ((rows == k)[:, None] * cs.u_hist).sum(axis=0)
@@ -217,10 +231,7 @@ def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
         da = xp.where(j < k, p["pred_smith"] * (b_act @ (u_j - u_old)), 0.0)
         dx = dx + (k - j - 0.5) * dt * dt * da
         dv = dv + dt * da
-    return obs._replace(q=obs.q + lead * obs.qd + h * acc + dx[:6].reshape(2, 3),
-                        qd=obs.qd + lead * acc + dv[:6].reshape(2, 3),
-                        pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p + dx[6],
-                        pitch_vel=obs.pitch_vel + lead * acc_p + dv[6])
+    return dx, dv
 
 
 def _pd(kp_kd, err, rate):
