@@ -127,14 +127,19 @@ def section_basins(policy: str, workers: int) -> dict:
     return {"basins": out}
 
 
-def section_variations(policy: str, workers: int) -> dict:
+def _variation_grids(policy: str, variations: dict, workers: int, label: str) -> dict:
+    """The full grid of ``policy`` under each of ``variations`` (name -> grid flags)."""
     out = {}
-    for name, extra in VARIATIONS.items():
-        print(f"  variation {name}", flush=True)
+    for name, extra in variations.items():
+        print(f"  {label} {name}", flush=True)
         runs, wall = run_grid(policy, extra, VARIATION_DURATION, workers)
         out[name] = {"flags": extra, "duration_s": VARIATION_DURATION, "wall_s": wall,
                      "success": _success(runs), "runs": runs}
-    return {"variations": out}
+    return out
+
+
+def section_variations(policy: str, workers: int) -> dict:
+    return {"variations": _variation_grids(policy, VARIATIONS, workers, "variation")}
 
 
 def section_long(policy: str, workers: int) -> dict:
@@ -170,12 +175,7 @@ def section_terrain(policy: str, workers: int) -> dict:
 
 def section_latency(policy: str, workers: int, latency_policy: str = LATENCY_POLICY) -> dict:
     """Section 5: ``latency_policy`` (not ``policy``) under :data:`LATENCY_VARIATIONS`."""
-    out = {}
-    for name, extra in LATENCY_VARIATIONS.items():
-        print(f"  latency policy, {name}", flush=True)
-        runs, wall = run_grid(latency_policy, extra, VARIATION_DURATION, workers)
-        out[name] = {"flags": extra, "duration_s": VARIATION_DURATION, "wall_s": wall,
-                     "success": _success(runs), "runs": runs}
+    out = _variation_grids(latency_policy, LATENCY_VARIATIONS, workers, "latency policy,")
     return {"latency": {"policy": latency_policy, "variations": out}}
 
 
@@ -200,6 +200,17 @@ def _cell_table(runs: list[dict]) -> list[str]:
                                              ("fell" if r["fell"] else f"{r['mean_speed']:.2f}")))
         lines.append(f"| {s:g} | " + " | ".join(row) + " |")
     return lines
+
+
+def _success_table(head: str, grids: dict) -> list[str]:
+    """Markdown rows: accepted, no fall and wall per grid of :func:`_variation_grids`."""
+    rows = [f"| {head} | accepted | no fall | wall (s) |", "|---|---|---|---|"]
+    for name, v in grids.items():
+        s = v["success"]
+        rows.append(f"| {name} | {s['accepted']}/{s['runs']} ({s['accepted_pct']:.0f} %) | "
+                    f"{s['no_fall']}/{s['runs']} ({s['no_fall_pct']:.0f} %) | "
+                    f"{v['wall_s']:.0f} |")
+    return rows
 
 
 def last_stage_line(policy: str) -> str:
@@ -259,12 +270,7 @@ def write_report(out: Path, data: dict) -> None:
         md += ["## Model and sensing variations", "",
                f"Full grid (speeds {SPEEDS} m/s x slopes {SLOPES} deg, walking start, seed 0, "
                f"{VARIATION_DURATION:g} s). Ranges are drawn uniformly per run.", "",
-               "| variation | accepted | no fall | wall (s) |", "|---|---|---|---|"]
-        for name, v in data["variations"].items():
-            s = v["success"]
-            md.append(f"| {name} | {s['accepted']}/{s['runs']} ({s['accepted_pct']:.0f} %) | "
-                      f"{s['no_fall']}/{s['runs']} ({s['no_fall_pct']:.0f} %) | "
-                      f"{v['wall_s']:.0f} |")
+               *_success_table("variation", data["variations"])]
         md += ["", "Target: >= 95 % of cells under all four at once.", "",
                "![variations](robustness_variations.png)", ""]
     if data.get("long"):
@@ -312,12 +318,7 @@ def write_report(out: Path, data: dict) -> None:
                "`experiments/results/smith_2026-12-18/`). The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
-               "| condition | accepted | no fall | wall (s) |", "|---|---|---|---|"]
-        for name, v in L["variations"].items():
-            s = v["success"]
-            md.append(f"| {name} | {s['accepted']}/{s['runs']} ({s['accepted_pct']:.0f} %) | "
-                      f"{s['no_fall']}/{s['runs']} ({s['no_fall_pct']:.0f} %) | "
-                      f"{v['wall_s']:.0f} |")
+               *_success_table("condition", L["variations"])]
         md += ["", "Target: >= 95 % of cells under all four at once (the first row).", ""]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "

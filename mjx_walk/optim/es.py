@@ -77,19 +77,6 @@ PRESETS: dict[str, dict] = {
         "variation": {"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [0, 12],
                       "obs_noise": [0.0, 0.03], "seeds": [1, 2, 3, 5]},
     },
-    # robust_regions for a robot of known actuation latency (issue 13's item 2 as stated: mass
-    # x0.85-1.15, friction 0.5-1.2, 8 ms delay, observation noise 0.02 on every varied seed),
-    # for a policy whose latency predictor (pred_lead, pred_smith) is set to that delay.
-    "latency_regions": {
-        "strategy": "CMA_ES", "popsize": 64, "generations": 200, "sigma": 0.2,
-        "speeds": [round(0.2 * i, 2) for i in range(1, 11)], "slopes_deg": [-10, -5, 0, 5, 10],
-        "seeds": 6, "push_force": [0.0, 0.0, 150.0, -100.0, 0.0, 0.0], "push_start": 4.0,
-        "push_duration": 0.2, "start": ["walking", "rest"], "duration": 8.0,
-        "weights": dict(F.DEFAULT_WEIGHTS, smooth=1.0), "tune": list(P.TUNABLE), "devices": 0,
-        "regions": "speed", "midpoints": 0,
-        "variation": {"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [8, 8],
-                      "obs_noise": [0.02, 0.02], "seeds": [0, 1, 2, 3, 4, 5]},
-    },
     # A few minutes on a 2-core CPU.
     "quick": {
         "strategy": "CMA_ES", "popsize": 8, "generations": 4, "sigma": 0.3,
@@ -99,6 +86,14 @@ PRESETS: dict[str, dict] = {
         "regions": "none", "variation": None, "midpoints": 0,
     },
 }
+# robust_regions for a robot of known actuation latency (issue 13's item 2 as stated: mass
+# x0.85-1.15, friction 0.5-1.2, 8 ms delay, observation noise 0.02 on every varied seed), for a
+# policy whose latency predictor (pred_lead, pred_smith) is set to that delay; no nominal
+# midpoints (the predictor mispredicts without the delay).
+PRESETS["latency_regions"] = dict(
+    PRESETS["robust_regions"], sigma=0.2, midpoints=0,
+    variation={"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [8, 8],
+               "obs_noise": [0.02, 0.02], "seeds": [0, 1, 2, 3, 4, 5]})
 
 
 def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
