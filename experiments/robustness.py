@@ -15,8 +15,9 @@
         [--latency-policy checkpoints/latency_8ms.npz]
 
 Each section is saved as soon as it finishes under ``OUT/robustness_parts/`` (a local cache,
-not committed; ``--reuse`` keeps the saved sections, from there or from
-``OUT/robustness.json``), then ``OUT/robustness.json`` ({machine, policy, sections...}),
+not committed); the sections outside ``--only`` are kept from there or from
+``OUT/robustness.json``, and ``--reuse`` keeps the saved ones inside it too. Then
+``OUT/robustness.json`` ({machine, policy, sections...}),
 ``robustness.md`` and figures ``robustness_basins.png``, ``robustness_variations.png``,
 ``robustness_long.png`` are (re)written from all saved sections. Every grid section calls
 ``mjx-walk grid --backend cpu``.
@@ -315,7 +316,10 @@ def write_report(out: Path, data: dict) -> None:
                "prediction counts the torques commanded and not yet acting) set per speed knot, "
                "then torso lean, step angle and stance knee nudged at 15 knot cells under the "
                "combined variation (`experiments/seed_sweep.py --stage 3 --vary latency`; "
-               "`experiments/results/smith_2026-12-18/`). The robot's latency is a property "
+               "`experiments/results/smith_2026-12-18/`), then the posture tables, push-off "
+               "and speed trim of 14 knots searched by CMA-ES under that variation, a knot at "
+               "a time (`experiments/knot_es.py`; `experiments/results/knot_es_2026-12-18/`). "
+               "The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
                *_success_table("condition", L["variations"])]
@@ -384,9 +388,10 @@ def main() -> None:
     parts = out / "robustness_parts"
     parts.mkdir(parents=True, exist_ok=True)
     policy = os.path.relpath(a.policy, ROOT) if Path(a.policy).is_absolute() else a.policy
-    # Saved sections: the parts of this machine's runs, else the committed report's.
+    # Saved sections: the parts of this machine's runs, else the committed report's (the
+    # sections outside --only are kept from there; --reuse also keeps those inside it)
     old_f = out / "robustness.json"
-    old = json.loads(old_f.read_text()) if a.reuse and old_f.exists() else {}
+    old = json.loads(old_f.read_text()) if old_f.exists() else {}
     for name in a.only.split(","):
         f = parts / f"{name}.json"
         if a.reuse and (f.exists() or old.get(SECTION_KEYS[name])):

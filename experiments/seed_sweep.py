@@ -8,7 +8,7 @@ stance-knee target, from a walking and a rest start, in plain MuJoCo (one proces
 keeps the combination with the best ES fitness (``mjx_walk.optim.fitness``, default weights).
 
     python experiments/seed_sweep.py --base POLICY.npz --out experiments/results/seed_sweep
-        [--stage 1|2|3|4|5|6] [--only-failing PREVIOUS/sweep.json] [--knots 1.6:-10,...]
+        [--stage 1|2|3|4|5|6|7] [--only-failing PREVIOUS/sweep.json] [--knots 1.6:-10,...]
         [--duration 8] [--workers 2] [--vary latency]
 
 Writes ``OUT/sweep.json`` (every run) and ``OUT/policy.npz`` (the base with the chosen values).
@@ -50,6 +50,11 @@ STAGES = {
     # 6 (for --vary latency, knots off speed or crouched): stance knee x ankle bias x step angle
     6: {"st_knee": ("add", (-0.05, 0.0, 0.05)), "vel_bias": ("add", (-10.0, 0.0, 10.0)),
         "step_angle": ("add", (-0.05, 0.0, 0.05))},
+    # 7 (for --vary latency, knots crouched or slow uphill: the soft knee loop of a latency
+    # policy straightens a knee that lands flexed slowly): swing-knee touchdown angle x step
+    # angle x torso lean
+    7: {"sw_knee": ("add", (-0.3, -0.15, 0.0)), "step_angle": ("add", (-0.05, 0.0, 0.05)),
+        "torso": ("add", (-0.1, 0.0, 0.1))},
 }
 STARTS = (("walking", 0), ("rest", 1))
 # --vary latency: issue 13's combined variation (8 ms delay, observation noise 0.02, mass

@@ -441,3 +441,26 @@ def test_latency_policy_walks_the_combined_variation_where_the_shipped_policy_fa
         assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed")})
         for other in (policy, off):
             assert cpu.replay_json(runner, other, scn, 10.0, policy="other")[0]["fell"], (v, s)
+
+
+def test_knot_es_latency_policy_walks_uphill_and_fast_where_the_seed_sweep_one_did_not(runner):
+    """Issue 13, item 2: ``experiments/knot_es.py`` (CMA-ES on one knot's 12 table numbers at a
+    time, scored under the combined variation) took the latency policy from 38/50 to 43/50 under
+    all four (``experiments/results/knot_es_2026-12-18/``). At three cells it retuned (0.4 and
+    1.4 m/s at +10 deg, 2.0 m/s level), under mass x0.9, friction 0.6, 8 ms and noise 0.02, the
+    shipped latency policy walks 10 s accepted as on the grid; the policy it started from (the
+    seed-sweep one, kept there as ``base_latency_8ms.npz``) falls uphill and is crouched and
+    over-cadenced at 2.0 m/s."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy("experiments/results/knot_es_2026-12-18/base_latency_8ms.npz")[0]
+    for v, s in [(0.4, 10.0), (1.4, 10.0), (2.0, 0.0)]:
+        scn = scenario.make(v, s, None, "walking", 0, mass_scale=0.9, friction=0.6,
+                            delay_ms=8.0, obs_noise=0.02)
+        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
+                                                                "mean_stance_knee_deg")})
+        r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="seed sweep")
+        assert not metrics.acceptance(r0), (v, s)
+        assert r0["fell"] == (s > 0), (v, s, r0["fell"])
