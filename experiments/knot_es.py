@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from cell_tune import slots, with_cell  # experiments/cell_tune.py: its knot slots and moves
+from seed_sweep import parse_knots
 
 from mjx_walk import params as P
 from mjx_walk import policy_io, scenario
@@ -101,12 +102,7 @@ def main() -> None:
                     help="start seeds first..first+draws-1 score, the next draws hold out")
     a = ap.parse_args()
     base, meta, _ = policy_io.load_policy(a.base)
-    try:
-        knots = [(P.speed_index(float(v)), P.slope_index(float(s)))
-                 for v, s in (kv.split(":") for kv in a.knots.split(","))]
-    except ValueError:
-        raise SystemExit(f"--knots: {a.knots!r} is not SPEED:SLOPE pairs on the knots "
-                         f"{P.SPEED_KNOTS} x {P.SLOPE_KNOTS_DEG}") from None
+    knots = parse_knots(a.knots)
     fit_seeds = list(range(a.first_draw, a.first_draw + a.draws))
     held_seeds = list(range(a.first_draw + a.draws, a.first_draw + 2 * a.draws))
     out = Path(a.out)

@@ -18,6 +18,7 @@ import argparse
 import itertools
 import json
 import os
+import sys
 import time
 from multiprocessing import get_context
 from pathlib import Path
@@ -93,6 +94,17 @@ def _apply(base: dict, i: int, j: int, combo: tuple) -> dict:
     return p
 
 
+def parse_knots(text: str) -> list[tuple[int, int]]:
+    """``SPEED:SLOPE_DEG[,...]`` on the table knots -> [(speed index, slope index)]."""
+    try:
+        return [(P.speed_index(float(v)), P.slope_index(float(sl)))
+                for v, sl in (kv.split(":") for kv in text.split(","))]
+    except ValueError:
+        print(f"--knots: {text!r} is not SPEED:SLOPE pairs on the knots {P.SPEED_KNOTS} x "
+              f"{P.SLOPE_KNOTS_DEG}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def combos(stage: int) -> list[tuple]:
     spec = STAGES[stage]
     return [tuple((n, spec[n][0], v) for n, v in zip(spec, vals, strict=True))
@@ -137,12 +149,7 @@ def main() -> None:
         knots = [(P.speed_index(pk["speed"]), P.slope_index(pk["slope_deg"]))
                  for pk in prev if pk["accepted"] < pk["of"]]
     if a.knots:
-        try:
-            knots = [(P.speed_index(float(v)), P.slope_index(float(sl)))
-                     for v, sl in (kv.split(":") for kv in a.knots.split(","))]
-        except ValueError:
-            raise SystemExit(f"--knots: {a.knots!r} is not SPEED:SLOPE pairs on the knots "
-                             f"{P.SPEED_KNOTS} x {P.SLOPE_KNOTS_DEG}") from None
+        knots = parse_knots(a.knots)
     cands = combos(a.stage) + [()]  # () = keep the base: a pick is never worse than it
     starts = VARY_STARTS if a.vary else STARTS
     jobs = [(base, i, j, c, st, seed, a.duration, a.vary) for i, j in knots for c in cands
