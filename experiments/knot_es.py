@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from cell_tune import slots, with_cell  # experiments/cell_tune.py: its knot slots and moves
-from seed_sweep import parse_knots
+from seed_sweep import latency_variation, parse_knots
 
 from mjx_walk import params as P
 from mjx_walk import policy_io, scenario
@@ -56,9 +56,8 @@ def _job(args):
     from mjx_walk import cpu
 
     p, speed, slope, seed, duration = args
-    u = np.random.default_rng(int(1000 * speed + 10 * (slope + 20)) * 100 + seed).uniform(size=2)
-    scn = scenario.make(speed, slope, None, "walking", seed, mass_scale=0.85 + 0.3 * u[0],
-                        friction=0.5 + 0.7 * u[1], delay_ms=8.0, obs_noise=0.02)
+    draw = int(1000 * speed + 10 * (slope + 20)) * 100 + seed
+    scn = scenario.make(speed, slope, None, "walking", seed, **latency_variation(draw))
     r, _ = cpu.replay_json(_job.runner, p, scn, duration, policy="knot_es")
     return dict({k: r[k] for k in F.RUN_KEYS}, fell=r["fell"], speed_cmd=r["speed_cmd"],
                 slope_deg=r["slope_deg"], accepted=acceptance(r))

@@ -63,6 +63,14 @@ STARTS = (("walking", 0), ("rest", 1))
 VARY_STARTS = (("walking", 0), ("walking", 1), ("walking", 2))
 
 
+def latency_variation(draw: int) -> dict:
+    """``scenario.make`` keywords of issue 13's combined variation for the numpy seed ``draw``:
+    mass x U(0.85, 1.15), friction U(0.5, 1.2), 8 ms delay, observation noise 0.02."""
+    u = np.random.default_rng(draw).uniform(size=2)
+    return dict(mass_scale=0.85 + 0.3 * u[0], friction=0.5 + 0.7 * u[1], delay_ms=8.0,
+                obs_noise=0.02)
+
+
 def _job(args):
     from mjx_walk import cpu
 
@@ -71,9 +79,7 @@ def _job(args):
     v, s = P.SPEED_KNOTS[i], P.SLOPE_KNOTS_DEG[j]
     kw = {}
     if vary == "latency":  # the same draw for every candidate of a knot and run
-        u = np.random.default_rng(1000 * i + 10 * j + seed).uniform(size=2)
-        kw = dict(mass_scale=0.85 + 0.3 * u[0], friction=0.5 + 0.7 * u[1], delay_ms=8.0,
-                  obs_noise=0.02)
+        kw = latency_variation(1000 * i + 10 * j + seed)
     r, _ = cpu.replay_json(_job.runner, p, scenario.make(v, s, None, start, seed, **kw),
                            duration, policy="sweep")
     keep = ("fell", "fall_time_s", "mean_speed", "cost_of_transport", "mean_stance_knee_deg",
