@@ -68,6 +68,10 @@ LATENCY_POLICY = "checkpoints/latency_8ms.npz"
 LATENCY_VARIATIONS = {
     "all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)":
         VARIATIONS["all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)"],
+    # the same over three draws per cell (seeds 0-2; seeds 1 and 2 also start perturbed): the
+    # first row is one draw per cell, and the knots were retuned where that draw failed
+    "all, 3 draws per cell (150 runs)":
+        [*VARIATIONS["all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)"], "--seeds", "3"],
     "delay 8 ms": ["--delay-ms", "8"],
     "delay 4 ms (not its latency)": ["--delay-ms", "4"],
     "no delay (not its latency)": [],
@@ -317,13 +321,15 @@ def write_report(out: Path, data: dict) -> None:
                "then torso lean, step angle and stance knee nudged at 15 knot cells under the "
                "combined variation (`experiments/seed_sweep.py --stage 3 --vary latency`; "
                "`experiments/results/smith_2026-12-18/`), then the posture tables, push-off "
-               "and speed trim of 14 knots searched by CMA-ES under that variation, a knot at "
-               "a time (`experiments/knot_es.py`; `experiments/results/knot_es_2026-12-18/`). "
+               "and speed trim of 14 knots searched by CMA-ES under that variation (five "
+               "rounds), a knot at a time (`experiments/knot_es.py`; "
+               "`experiments/results/knot_es_2026-12-18/`). "
                "The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
                *_success_table("condition", L["variations"])]
-        md += ["", "Target: >= 95 % of cells under all four at once (the first row).", ""]
+        md += ["", "Target: >= 95 % of cells under all four at once (the first row: one draw "
+               "of the variation per cell; the second row: three draws per cell).", ""]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "

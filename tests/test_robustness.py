@@ -446,7 +446,8 @@ def test_latency_policy_walks_the_combined_variation_where_the_shipped_policy_fa
 def test_knot_es_latency_policy_walks_uphill_and_fast_where_the_seed_sweep_one_did_not(runner):
     """Issue 13, item 2: ``experiments/knot_es.py`` (CMA-ES on one knot's 12 table numbers at a
     time, scored under the combined variation) took the latency policy from 38/50 to 43/50 under
-    all four (``experiments/results/knot_es_2026-12-18/``). At three cells it retuned (0.4 and
+    all four in its first two rounds (``experiments/results/knot_es_2026-12-18/``; 48/50 after
+    five). At three cells rounds 1-2 retuned (0.4 and
     1.4 m/s at +10 deg, 2.0 m/s level), under mass x0.9, friction 0.6, 8 ms and noise 0.02, the
     shipped latency policy walks 10 s accepted as on the grid; the policy it started from (the
     seed-sweep one, kept there as ``base_latency_8ms.npz``) falls uphill and is crouched and
@@ -464,3 +465,28 @@ def test_knot_es_latency_policy_walks_uphill_and_fast_where_the_seed_sweep_one_d
         r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="seed sweep")
         assert not metrics.acceptance(r0), (v, s)
         assert r0["fell"] == (s > 0), (v, s, r0["fell"])
+
+
+def test_knot_es_later_rounds_walk_where_round_2_fell_or_walked_slow(runner):
+    """Issue 13, item 2: knot_es rounds 3-5 (``experiments/results/knot_es_2026-12-18/``) took
+    the latency policy from 114/150 to 130/150 runs accepted under all four (three draws per
+    cell). At 0.8 m/s level under mass x0.9 and friction 0.6, and at 1.2 m/s +10 deg under
+    friction 0.8 (8 ms, noise 0.02), the shipped latency policy walks 10 s accepted as on the
+    grid; round 2's policy (``round2/policy.npz``, shipped before) falls at the first and walks
+    more than 10 % slow up the second."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy("experiments/results/knot_es_2026-12-18/round2/policy.npz")[0]
+    for v, s, m, f in [(0.8, 0.0, 0.9, 0.6), (1.2, 10.0, 1.0, 0.8)]:
+        scn = scenario.make(v, s, None, "walking", 0, mass_scale=m, friction=f, delay_ms=8.0,
+                            obs_noise=0.02)
+        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
+                                                                "mean_stance_knee_deg")})
+        r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="round 2")
+        assert not metrics.acceptance(r0), (v, s)
+        if s == 0.0:
+            assert r0["fell"]
+        else:
+            assert not r0["fell"] and r0["mean_speed"] < 0.9 * v, (v, s, r0["mean_speed"])
