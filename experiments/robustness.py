@@ -45,6 +45,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SPEEDS = "0.2:2.0:0.2"
 SLOPES = "-10:10:5"
 BASIN_SPEEDS = (0.4, 0.65, 1.2)
+# the combined variation, by its name in the report
+ALL_FOUR = "all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)"
 # One factor at a time at the ends of the ranges, then all of them at once.
 VARIATIONS = {
     "nominal": [],
@@ -55,7 +57,7 @@ VARIATIONS = {
     "delay 4 ms": ["--delay-ms", "4"],
     "delay 8 ms": ["--delay-ms", "8"],
     "obs noise 0.02": ["--obs-noise", "0.02"],
-    "all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)": [
+    ALL_FOUR: [
         "--mass-scale", "0.85:1.15", "--friction", "0.5:1.2", "--delay-ms", "8",
         "--obs-noise", "0.02"],
     "all but delay (mass 0.85-1.15, friction 0.5-1.2, noise 0.02)": [
@@ -66,12 +68,10 @@ LATENCY_POLICY = "checkpoints/latency_8ms.npz"
 # The latency policy under the combined variation (its target), its own latency alone,
 # and delays it was not set for (its predictor then mispredicts).
 LATENCY_VARIATIONS = {
-    "all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)":
-        VARIATIONS["all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)"],
+    ALL_FOUR: VARIATIONS[ALL_FOUR],
     # the same over three draws per cell (seeds 0-2; seeds 1 and 2 also start perturbed): the
     # first row is one draw per cell, and the knots were retuned where that draw failed
-    "all, 3 draws per cell (150 runs)":
-        [*VARIATIONS["all (mass 0.85-1.15, friction 0.5-1.2, 8 ms, noise 0.02)"], "--seeds", "3"],
+    "all, 3 draws per cell (150 runs)": [*VARIATIONS[ALL_FOUR], "--seeds", "3"],
     "delay 8 ms": ["--delay-ms", "8"],
     "delay 4 ms (not its latency)": ["--delay-ms", "4"],
     "no delay (not its latency)": [],

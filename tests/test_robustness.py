@@ -443,6 +443,27 @@ def test_latency_policy_walks_the_combined_variation_where_the_shipped_policy_fa
             assert cpu.replay_json(runner, other, scn, 10.0, policy="other")[0]["fell"], (v, s)
 
 
+def _new_accepted_old_not(runner, old_path: str, cells) -> list[dict]:
+    """Each (speed, slope deg, mass scale, friction) of ``cells`` under 8 ms and noise 0.02, 10 s
+    from a walking start: the shipped latency policy accepted as on the grid, the policy at
+    ``old_path`` not; the old policy's runs, for the caller's checks."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy(old_path)[0]
+    olds = []
+    for v, s, m, f in cells:
+        scn = scenario.make(v, s, None, "walking", 0, mass_scale=m, friction=f, delay_ms=8.0,
+                            obs_noise=0.02)
+        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
+                                                                "mean_stance_knee_deg")})
+        r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="old")
+        assert not metrics.acceptance(r0), (v, s)
+        olds.append(r0)
+    return olds
+
+
 def test_knot_es_latency_policy_walks_uphill_and_fast_where_the_seed_sweep_one_did_not(runner):
     """Issue 13, item 2: ``experiments/knot_es.py`` (CMA-ES on one knot's 12 table numbers at a
     time, scored under the combined variation) took the latency policy from 38/50 to 43/50 under
@@ -452,18 +473,10 @@ def test_knot_es_latency_policy_walks_uphill_and_fast_where_the_seed_sweep_one_d
     shipped latency policy walks 10 s accepted as on the grid; the policy it started from (the
     seed-sweep one, kept there as ``base_latency_8ms.npz``) falls uphill and is crouched and
     over-cadenced at 2.0 m/s."""
-    from mjx_walk import cpu, metrics
-
-    new = load_policy("checkpoints/latency_8ms.npz")[0]
-    old = load_policy("experiments/results/knot_es_2026-12-18/base_latency_8ms.npz")[0]
-    for v, s in [(0.4, 10.0), (1.4, 10.0), (2.0, 0.0)]:
-        scn = scenario.make(v, s, None, "walking", 0, mass_scale=0.9, friction=0.6,
-                            delay_ms=8.0, obs_noise=0.02)
-        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
-        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
-                                                                "mean_stance_knee_deg")})
-        r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="seed sweep")
-        assert not metrics.acceptance(r0), (v, s)
+    cells = [(0.4, 10.0, 0.9, 0.6), (1.4, 10.0, 0.9, 0.6), (2.0, 0.0, 0.9, 0.6)]
+    olds = _new_accepted_old_not(
+        runner, "experiments/results/knot_es_2026-12-18/base_latency_8ms.npz", cells)
+    for (v, s, _, _), r0 in zip(cells, olds, strict=True):
         assert r0["fell"] == (s > 0), (v, s, r0["fell"])
 
 
@@ -474,19 +487,8 @@ def test_knot_es_later_rounds_walk_where_round_2_fell_or_walked_slow(runner):
     friction 0.8 (8 ms, noise 0.02), the shipped latency policy walks 10 s accepted as on the
     grid; round 2's policy (``round2/policy.npz``, shipped before) falls at the first and walks
     more than 10 % slow up the second."""
-    from mjx_walk import cpu, metrics
-
-    new = load_policy("checkpoints/latency_8ms.npz")[0]
-    old = load_policy("experiments/results/knot_es_2026-12-18/round2/policy.npz")[0]
-    for v, s, m, f in [(0.8, 0.0, 0.9, 0.6), (1.2, 10.0, 1.0, 0.8)]:
-        scn = scenario.make(v, s, None, "walking", 0, mass_scale=m, friction=f, delay_ms=8.0,
-                            obs_noise=0.02)
-        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
-        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
-                                                                "mean_stance_knee_deg")})
-        r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="round 2")
-        assert not metrics.acceptance(r0), (v, s)
-        if s == 0.0:
-            assert r0["fell"]
-        else:
-            assert not r0["fell"] and r0["mean_speed"] < 0.9 * v, (v, s, r0["mean_speed"])
+    level, uphill = _new_accepted_old_not(
+        runner, "experiments/results/knot_es_2026-12-18/round2/policy.npz",
+        [(0.8, 0.0, 0.9, 0.6), (1.2, 10.0, 1.0, 0.8)])
+    assert level["fell"]
+    assert not uphill["fell"] and uphill["mean_speed"] < 0.9 * 1.2, uphill["mean_speed"]
