@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "checkpoints" / "default.npz"
+DRAW_SEED = 20261214  # grid: the seed of the per-run LO:HI variation draws
 
 
 class UsageError(Exception):
@@ -383,8 +384,11 @@ def cmd_grid(a) -> int:
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
     combos = [(float(v), float(s), st, k) for v in speeds for s in slopes for st in starts
               for k in range(a.seeds)]
-    # Ranged variations: one uniform draw per run, reproducible from the run's index.
-    rng = np.random.default_rng(20261214)
+    # Ranged variations: one uniform draw per run, reproducible from the run's index and the
+    # draw seed (another --draw-seed: another draw of every run, e.g. a held-out one).
+    if a.draw_seed < 0:
+        raise UsageError(f"--draw-seed must be >= 0, got {a.draw_seed}")
+    rng = np.random.default_rng(a.draw_seed)
     cells = [scenario.make(v, s, push, st, k, **_variation_draw(var, rng))
              for v, s, st, k in combos]
     t0 = time.perf_counter()
@@ -714,6 +718,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None)
     p.add_argument("--plot", default=None)
     _variation_flags(p, ranges=True)
+    p.add_argument("--draw-seed", dest="draw_seed", type=int, default=DRAW_SEED,
+                   help="seed of the LO:HI draws (each run its own draw from it; "
+                        f"default {DRAW_SEED})")
     _terrain_flag(p)
     p.set_defaults(fn=cmd_grid)
 

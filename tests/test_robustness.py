@@ -296,6 +296,20 @@ def test_terrain_mjx_grid_records_it(tmp_path):
     assert not r["fell"] and r["steps"] >= 2
 
 
+def test_grid_draw_seed_gives_each_run_its_draw_from_that_seed(tmp_path):
+    def masses(*extra):
+        out = tmp_path / "g.json"
+        assert cli.main(["grid", "--backend", "cpu", "--workers", "1", "--speeds", "0.6",
+                         "--slopes", "0:5:5", "--seeds", "2", "--duration", "0.1",
+                         "--mass-scale", "0.85:1.15", "--json", str(out), *extra]) == 0
+        return [r["mass_scale"] for r in json.loads(out.read_text())]
+
+    default, held_out = masses(), masses("--draw-seed", "7")
+    assert default == pytest.approx(np.random.default_rng(cli.DRAW_SEED).uniform(0.85, 1.15, 4))
+    assert held_out == pytest.approx(np.random.default_rng(7).uniform(0.85, 1.15, 4))
+    assert len(set(default + held_out)) == 8  # four runs, each its own draw, another per seed
+
+
 @pytest.mark.parametrize("args,msg", [
     (["replay", "--terrain", "steps:0.2@2"], "|H| <= 0.1"),
     (["replay", "--terrain", "stairs"], "--terrain must be steps:"),
@@ -311,6 +325,7 @@ def test_terrain_mjx_grid_records_it(tmp_path):
     (["replay", "--mass-scale", "0.9:1.1"], "one value"),
     (["grid", "--friction", "1.2:0.5"], "LO must be <= HI"),
     (["grid", "--mass-scale", "x"], "a number or LO:HI"),
+    (["grid", "--draw-seed", "-1", "--backend", "cpu"], "--draw-seed must be >= 0"),
     (["basin", "--phases", "0:1.5:0.5"], "--phases must lie in"),
     (["basin", "--impulses", "a:b:c"], "could not convert"),
     (["basin", "--duration", "4"], "must exceed --after"),
