@@ -65,6 +65,8 @@ VARIATIONS = {
 }
 VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
 LATENCY_POLICY = "checkpoints/latency_8ms.npz"
+HELD_OUT = "all, held-out draw (`--draw-seed 1`)"
+HELD_OUT_3 = "all, held-out draws, 3 per cell (`--draw-seed 1 --seeds 3`, 150 runs)"
 # The latency policy under the combined variation (its target), its own latency alone,
 # and delays it was not set for (its predictor then mispredicts).
 LATENCY_VARIATIONS = {
@@ -72,6 +74,9 @@ LATENCY_VARIATIONS = {
     # the same over three draws per cell (seeds 0-2; seeds 1 and 2 also start perturbed): the
     # first row is one draw per cell, and the knots were retuned where that draw failed
     "all, 3 draws per cell (150 runs)": [*VARIATIONS[ALL_FOUR], "--seeds", "3"],
+    # held out: another draw of every run (no round of the knot ES saw these draws)
+    HELD_OUT: [*VARIATIONS[ALL_FOUR], "--draw-seed", "1"],
+    HELD_OUT_3: [*VARIATIONS[ALL_FOUR], "--seeds", "3", "--draw-seed", "1"],
     "delay 8 ms": ["--delay-ms", "8"],
     "delay 4 ms (not its latency)": ["--delay-ms", "4"],
     "no delay (not its latency)": [],
@@ -329,7 +334,9 @@ def write_report(out: Path, data: dict) -> None:
                "without. Same grid and acceptance as above.", "",
                *_success_table("condition", L["variations"])]
         md += ["", "Target: >= 95 % of cells under all four at once (the first row: one draw "
-               "of the variation per cell; the second row: three draws per cell).", ""]
+               "of the variation per cell; the second row: three draws per cell; the knot ES "
+               "was aimed at cells these two rows failed, so the held-out rows, other draws "
+               "of the same runs that no tuning saw, are the measure).", ""]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "
