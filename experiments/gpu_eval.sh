@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Issue 13's success rate over many draws, on the GPU machine (from the repo root):
+#   experiments/gpu_eval.sh SEEDS DRAW_SEED POLICY.npz [POLICY.npz ...]
+# Each policy: `mjx-walk grid --backend mjx` under all four (mass x U(0.85, 1.15), friction
+# U(0.5, 1.2), 8 ms delay, observation noise 0.02), walking start, 10 s, SEEDS runs per cell
+# (seed 0 the nominal start, the others perturbed; every run its own draw from DRAW_SEED), in
+# one batched call; JSON per policy in $OUT (the policy file's parent folder and stem).
+set -u
+seeds=$1; draw=$2; shift 2
+. experiments/gpu_env.sh
+for p in "$@"; do
+  name=$(basename "$(dirname "$p")")_$(basename "$p" .npz)
+  /usr/bin/time -f "$name: %e s wall" python3 -m mjx_walk.cli grid --backend mjx --policy "$p" \
+    --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 --duration 10 \
+    --seeds "$seeds" --draw-seed "$draw" --json "$OUT/grid_${name}.json" 2>&1 | grep -v -i warp \
+    | tail -2
+done
