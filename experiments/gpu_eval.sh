@@ -10,8 +10,10 @@ seeds=$1; draw=$2; shift 2
 . experiments/gpu_env.sh
 for p in "$@"; do
   name=$(basename "$(dirname "$p")")_$(basename "$p" .npz)
-  /usr/bin/time -f "$name: %e s wall" python3 -m mjx_walk.cli grid --backend mjx --policy "$p" \
+  t0=$SECONDS
+  python3 -m mjx_walk.cli grid --backend mjx --policy "$p" \
     --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 --duration 10 \
     --seeds "$seeds" --draw-seed "$draw" --json "$OUT/grid_${name}.json" 2>&1 | grep -v -i warp \
-    | tail -2
+    | tail -1
+  echo "$name: $((SECONDS - t0)) s wall (with the compile)"
 done
