@@ -326,9 +326,10 @@ def write_report(out: Path, data: dict) -> None:
                "then torso lean, step angle and stance knee nudged at 15 knot cells under the "
                "combined variation (`experiments/seed_sweep.py --stage 3 --vary latency`; "
                "`experiments/results/smith_2026-12-18/`), then the posture tables, push-off "
-               "and speed trim of 14 knots searched by CMA-ES under that variation (five "
+               "and speed trim of 17 knots searched by CMA-ES under that variation (seven "
                "rounds), a knot at a time (`experiments/knot_es.py`; "
-               "`experiments/results/knot_es_2026-12-18/`). "
+               "`experiments/results/knot_es_2026-12-18/`; the last four picks adopted on a "
+               "validation of their speed row, 10 draws per cell). "
                "The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",

@@ -507,3 +507,32 @@ def test_knot_es_later_rounds_walk_where_round_2_fell_or_walked_slow(runner):
         [(0.8, 0.0, 0.9, 0.6), (1.2, 10.0, 1.0, 0.8)])
     assert level["fell"]
     assert not uphill["fell"] and uphill["mean_speed"] < 0.9 * 1.2, uphill["mean_speed"]
+
+
+def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
+    """Issue 13, item 2: the picks of knot_es rounds 7-8 at 1.6 m/s (-10 and 0 deg knots) and
+    0.8 m/s +10 deg, each adopted on a validation of its speed row (10 draws per cell, `mjx-walk
+    grid --draw-seed 1`; ``experiments/results/knot_es_2026-12-18/``). Two validation runs (8 ms,
+    noise 0.02, perturbed starts): at 1.6 m/s level (mass x1.107, friction 1.10, seed 8) the
+    shipped latency policy is accepted as on the grid and round 5's (``round5/policy.npz``, shipped
+    before) walks more than 10 % slow; at 0.8 m/s +10 deg (mass x1.048, friction 0.67, seed 0)
+    the shipped one walks 10 s and round 5's falls."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy("experiments/results/knot_es_2026-12-18/round5/policy.npz")[0]
+
+    def run(p, v, s, m, f, seed):
+        scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f,
+                            delay_ms=8.0, obs_noise=0.02)
+        return cpu.replay_json(runner, p, scn, 10.0, policy="knot_es")[0]
+
+    level = (1.6, 0.0, 1.106568092286121, 1.102898447324368, 8)
+    r, r0 = run(new, *level), run(old, *level)
+    assert metrics.acceptance(r), {k: r[k] for k in ("fell", "mean_speed",
+                                                     "mean_stance_knee_deg")}
+    assert not r0["fell"] and r0["mean_speed"] < 0.9 * 1.6, r0["mean_speed"]
+    uphill = (0.8, 10.0, 1.048106614156157, 0.6718865870702243, 0)
+    r, r0 = run(new, *uphill), run(old, *uphill)
+    assert not r["fell"] and r["mean_speed"] > 0.6, r["mean_speed"]
+    assert r0["fell"]
