@@ -368,6 +368,8 @@ def cmd_grid(a) -> int:
         _finite("speeds", float(v), *scenario.SPEED_RANGE)
     if not 1 <= a.seeds <= 100:
         raise UsageError("--seeds must be in 1..100")
+    if a.draw_seed < 0:
+        raise UsageError(f"--draw-seed must be >= 0, got {a.draw_seed}")
     for s in slopes:
         _finite("slopes", float(s), *scenario.SLOPE_RANGE_DEG)
     _finite("duration", a.duration, 0.01, 3600.0)
@@ -386,8 +388,6 @@ def cmd_grid(a) -> int:
               for k in range(a.seeds)]
     # Ranged variations: one uniform draw per run, reproducible from the run's index and the
     # draw seed (another --draw-seed: another draw of every run, e.g. a held-out one).
-    if a.draw_seed < 0:
-        raise UsageError(f"--draw-seed must be >= 0, got {a.draw_seed}")
     rng = np.random.default_rng(a.draw_seed)
     cells = [scenario.make(v, s, push, st, k, **_variation_draw(var, rng))
              for v, s, st, k in combos]
