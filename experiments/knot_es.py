@@ -10,12 +10,14 @@ cell on it and, at half weight, the cells halfway to the neighbouring slope knot
 is scored (``mjx_walk.optim.fitness.of_runs``) on the knot's cell and those midpoints, each on
 ``--draws`` walking starts under the combined variation (mass x U(0.85, 1.15), friction
 U(0.5, 1.2), 8 ms delay, observation noise 0.02; one draw per cell and start seed, the same for
-every candidate). The best candidate is kept only if it also scores at least the base on
-``--draws`` held-out draws (other start seeds), so a pick is not a fit to its own draws.
+every candidate; ``--friction LO:HI`` draws the scoring runs' friction from U(LO, HI) instead, a
+stress test for a knot that slips). The best candidate is kept only if it also scores at least
+the base on ``--draws`` held-out draws (other start seeds, the combined variation's friction), so
+a pick is not a fit to its own draws.
 
     python experiments/knot_es.py --base POLICY.npz --out DIR --knots 1.2:10,1.6:10
         [--generations 16] [--popsize 10] [--draws 3] [--first-draw 0] [--sigma 1.0]
-        [--duration 8]
+        [--duration 8] [--friction LO:HI]
 
 Writes ``OUT/knot_es.json`` (per knot: fitness by generation, the pick, its held-out check) and
 ``OUT/policy.npz`` (the base with the kept picks).
@@ -55,9 +57,13 @@ def cells_of(j: int) -> list[float]:
 def _job(args):
     from mjx_walk import cpu
 
-    p, speed, slope, seed, duration = args
+    p, speed, slope, seed, duration, friction = args
     draw = int(1000 * speed + 10 * (slope + 20)) * 100 + seed
-    scn = scenario.make(speed, slope, None, "walking", seed, **latency_variation(draw))
+    var = latency_variation(draw)
+    if friction is not None:  # --friction: the same draw, its friction uniform in [lo, hi]
+        u = np.random.default_rng(draw).uniform(size=2)[1]
+        var["friction"] = friction[0] + (friction[1] - friction[0]) * u
+    scn = scenario.make(speed, slope, None, "walking", seed, **var)
     r, _ = cpu.replay_json(_job.runner, p, scn, duration, policy="knot_es")
     return dict({k: r[k] for k in F.RUN_KEYS}, fell=r["fell"], speed_cmd=r["speed_cmd"],
                 slope_deg=r["slope_deg"], accepted=acceptance(r))
@@ -69,9 +75,11 @@ def _init():
     _job.runner = cpu.Runner()
 
 
-def evaluate(pool, ps: list[dict], speed: float, slopes: list[float], seeds, duration):
-    """Fitness and accepted count of each policy in ``ps`` over ``slopes`` x ``seeds``."""
-    jobs = [(p, speed, s, sd, duration) for p in ps for s in slopes for sd in seeds]
+def evaluate(pool, ps: list[dict], speed: float, slopes: list[float], seeds, duration,
+             friction=None):
+    """Fitness and accepted count of each policy in ``ps`` over ``slopes`` x ``seeds``
+    (``friction``: None for the combined variation's, or (lo, hi) for U(lo, hi))."""
+    jobs = [(p, speed, s, sd, duration, friction) for p in ps for s in slopes for sd in seeds]
     runs = pool.map(_job, jobs, chunksize=2)
     n = len(slopes) * len(seeds)
     out = []
@@ -99,7 +107,19 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--first-draw", type=int, default=0,
                     help="start seeds first..first+draws-1 score, the next draws hold out")
+    ap.add_argument("--friction", default=None, metavar="LO:HI",
+                    help="the scoring draws' friction U(LO, HI) instead of U(0.5, 1.2) (a stress "
+                         "test, e.g. 0.5:0.7 on a downhill knot); the held-out check keeps the "
+                         "combined variation's, so a pick must not lose the usual draws")
     a = ap.parse_args()
+    fr = None
+    if a.friction is not None:
+        try:
+            fr = tuple(float(x) for x in a.friction.split(":"))
+        except ValueError:
+            fr = ()
+        if len(fr) != 2 or not 0.1 <= fr[0] <= fr[1] <= 2.0:
+            ap.error("--friction LO:HI needs 0.1 <= LO <= HI <= 2")
     base, meta, _ = policy_io.load_policy(a.base)
     knots = parse_knots(a.knots)
     fit_seeds = list(range(a.first_draw, a.first_draw + a.draws))
@@ -118,7 +138,7 @@ def main() -> None:
             hp = es.default_params.replace(std_init=a.sigma)
             key = jax.random.PRNGKey(a.seed + 7 * i + j)
             state = es.init(key, jnp.zeros(dim), hp)
-            (f0, n0), = evaluate(pool, [chosen], speed, slopes, fit_seeds, a.duration)
+            (f0, n0), = evaluate(pool, [chosen], speed, slopes, fit_seeds, a.duration, fr)
             best = (f0, n0, np.zeros(dim))
             gens = []
             for g in range(a.generations):
@@ -126,7 +146,7 @@ def main() -> None:
                 z, state = es.ask(k_ask, state, hp)
                 zs = np.asarray(z, dtype=np.float64)
                 res = evaluate(pool, [with_cell(chosen, where, x) for x in zs], speed, slopes,
-                               fit_seeds, a.duration)
+                               fit_seeds, a.duration, fr)
                 fit = np.array([r[0] for r in res])
                 state, _ = es.tell(k_tell, z, jnp.asarray(-fit), state, hp)  # minimises
                 c = int(np.argmax(fit))
