@@ -536,3 +536,25 @@ def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
     r, r0 = run(new, *uphill), run(old, *uphill)
     assert not r["fell"] and r["mean_speed"] > 0.6, r["mean_speed"]
     assert r0["fell"]
+
+
+def test_knot_es_round_10_walks_downhill_on_low_friction_where_the_last_policy_fell(runner):
+    """Issue 13, item 2: knot_es round 10 scored the 0.6 and 0.8 m/s -10 deg knots on
+    low-friction draws (``--friction 0.5:0.7``; ``experiments/results/knot_es_2026-12-21/``),
+    and its picks were adopted on a validation of their speed rows (10 draws per cell: 0.6 m/s
+    91 -> 95 of 100 over draw seeds 1-2, 0.8 m/s 46 -> 47 of 50). Two of those validation runs
+    (8 ms, noise 0.02): at 0.6 m/s -10 deg (mass x0.928, friction 0.71, seed 0) and 0.8 m/s
+    -10 deg (mass x1.015, friction 0.52, seed 4) the shipped latency policy is accepted as on
+    the grid and the one it replaced (``base_latency_8ms.npz`` there) falls."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy("experiments/results/knot_es_2026-12-21/base_latency_8ms.npz")[0]
+    for v, s, m, f, seed in [(0.6, -10.0, 0.9284836402747949, 0.7089438003898862, 0),
+                             (0.8, -10.0, 1.0148781063019179, 0.5192913792701479, 4)]:
+        scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f,
+                            delay_ms=8.0, obs_noise=0.02)
+        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
+                                                                "mean_stance_knee_deg")})
+        assert cpu.replay_json(runner, old, scn, 10.0, policy="old")[0]["fell"], (v, s)
