@@ -67,6 +67,8 @@ VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
 LATENCY_POLICY = "checkpoints/latency_8ms.npz"
 HELD_OUT = "all, held-out draw (`--draw-seed 1`)"
 HELD_OUT_3 = "all, held-out draws, 3 per cell (`--draw-seed 1 --seeds 3`, 150 runs)"
+HELD_OUT_3B = "all, held-out draws, 3 per cell (`--draw-seed 2 --seeds 3`, 150 runs)"
+LOW_FRICTION = "friction 0.55 (mass x1, 8 ms, noise 0.02): a stress test"
 # The latency policy under the combined variation (its target), its own latency alone,
 # and delays it was not set for (its predictor then mispredicts).
 LATENCY_VARIATIONS = {
@@ -77,6 +79,9 @@ LATENCY_VARIATIONS = {
     # held out: another draw of every run (no round of the knot ES saw these draws)
     HELD_OUT: [*VARIATIONS[ALL_FOUR], "--draw-seed", "1"],
     HELD_OUT_3: [*VARIATIONS[ALL_FOUR], "--seeds", "3", "--draw-seed", "1"],
+    HELD_OUT_3B: [*VARIATIONS[ALL_FOUR], "--seeds", "3", "--draw-seed", "2"],
+    # the low end of the friction range on every run: the knot ES's --friction stress draws
+    LOW_FRICTION: ["--friction", "0.55", "--delay-ms", "8", "--obs-noise", "0.02"],
     "delay 8 ms": ["--delay-ms", "8"],
     "delay 4 ms (not its latency)": ["--delay-ms", "4"],
     "no delay (not its latency)": [],

@@ -538,14 +538,16 @@ def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
     assert r0["fell"]
 
 
-def test_knot_es_round_10_walks_downhill_on_low_friction_where_the_last_policy_fell(runner):
-    """Issue 13, item 2: knot_es round 10 scored the 0.6 and 0.8 m/s -10 deg knots on
-    low-friction draws (``--friction 0.5:0.7``; ``experiments/results/knot_es_2026-12-21/``),
-    and its picks were adopted on a validation of their speed rows (10 draws per cell: 0.6 m/s
-    91 -> 95 of 100 over draw seeds 1-2, 0.8 m/s 46 -> 47 of 50). Two of those validation runs
-    (8 ms, noise 0.02): at 0.6 m/s -10 deg (mass x0.928, friction 0.71, seed 0) and 0.8 m/s
-    -10 deg (mass x1.015, friction 0.52, seed 4) the shipped latency policy is accepted as on
-    the grid and the one it replaced (``base_latency_8ms.npz`` there) falls."""
+def test_knot_es_rounds_10_11_walk_on_low_friction_where_the_last_policy_fell(runner):
+    """Issue 13, item 2: knot_es rounds 10-11 scored the 0.6 and 0.8 m/s -10 deg and 1.8 m/s
+    +10 deg knots on low-friction draws (``--friction 0.5:0.7``;
+    ``experiments/results/knot_es_2026-12-21/``), and the picks were adopted on a validation of
+    their speed rows (10 draws per cell: 0.6 m/s 91 -> 95 of 100 over draw seeds 1-2, 0.8 m/s
+    46 -> 47 and 1.8 m/s 42 -> 45 of 50). Three of those validation runs (8 ms, noise 0.02): at
+    0.6 m/s -10 deg (mass x0.928, friction 0.71, seed 0) and 0.8 m/s -10 deg (mass x1.015,
+    friction 0.52, seed 4) the shipped latency policy is accepted as on the grid and the one it
+    replaced (``base_latency_8ms.npz`` there) falls; at 1.8 m/s +10 deg (mass x1.081, friction
+    0.65, seed 1) the shipped one is accepted and the old one walks more than 10 % slow."""
     from mjx_walk import cpu, metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]
@@ -558,3 +560,9 @@ def test_knot_es_round_10_walks_downhill_on_low_friction_where_the_last_policy_f
         assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
                                                                 "mean_stance_knee_deg")})
         assert cpu.replay_json(runner, old, scn, 10.0, policy="old")[0]["fell"], (v, s)
+    scn = scenario.make(1.8, 10.0, None, "walking", 1, mass_scale=1.0805550996688762,
+                        friction=0.6481723198252574, delay_ms=8.0, obs_noise=0.02)
+    r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+    assert metrics.acceptance(r), {k: r[k] for k in ("fell", "mean_speed", "mean_stance_knee_deg")}
+    r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="old")
+    assert not r0["fell"] and r0["mean_speed"] < 0.9 * 1.8, r0["mean_speed"]
