@@ -331,9 +331,10 @@ def write_report(out: Path, data: dict) -> None:
                "then torso lean, step angle and stance knee nudged at 15 knot cells under the "
                "combined variation (`experiments/seed_sweep.py --stage 3 --vary latency`; "
                "`experiments/results/smith_2026-12-18/`), then the posture tables, push-off "
-               "and speed trim of 17 knots searched by CMA-ES under that variation (seven "
-               "rounds), a knot at a time (`experiments/knot_es.py`; "
-               "`experiments/results/knot_es_2026-12-18/`; the last four picks adopted on a "
+               "and speed trim of knots searched by CMA-ES under that variation, a knot at a "
+               "time, in rounds 1-11 (`experiments/knot_es.py`; "
+               "`experiments/results/knot_es_2026-12-18/`, `knot_es_2026-12-21/`: the last "
+               "three knots scored on low-friction draws; the last seven picks adopted on a "
                "validation of their speed row, 10 draws per cell). "
                "The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
@@ -342,7 +343,11 @@ def write_report(out: Path, data: dict) -> None:
         md += ["", "Target: >= 95 % of cells under all four at once (the first row: one draw "
                "of the variation per cell; the second row: three draws per cell; the knot ES "
                "was aimed at cells these two rows failed, so the held-out rows, other draws "
-               "of the same runs that no tuning saw, are the measure).", ""]
+               "of the same runs that no tuning saw, are the measure). The friction row sets "
+               "every run's friction to 0.55, the low end of the range: a third of the "
+               "held-out runs have friction below 0.7 and half their misses are there "
+               "(`experiments/results/touchdown_slip_2026-12-21/`: the swing foot lands "
+               "moving forward and skids).", ""]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "
