@@ -59,11 +59,7 @@ def _job(args):
 
     p, speed, slope, seed, duration, friction = args
     draw = int(1000 * speed + 10 * (slope + 20)) * 100 + seed
-    var = latency_variation(draw)
-    if friction is not None:  # --friction: the same draw, its friction uniform in [lo, hi]
-        u = np.random.default_rng(draw).uniform(size=2)[1]
-        var["friction"] = friction[0] + (friction[1] - friction[0]) * u
-    scn = scenario.make(speed, slope, None, "walking", seed, **var)
+    scn = scenario.make(speed, slope, None, "walking", seed, **latency_variation(draw, friction))
     r, _ = cpu.replay_json(_job.runner, p, scn, duration, policy="knot_es")
     return dict({k: r[k] for k in F.RUN_KEYS}, fell=r["fell"], speed_cmd=r["speed_cmd"],
                 slope_deg=r["slope_deg"], accepted=acceptance(r))

@@ -32,10 +32,17 @@ if sys.argv[-1] == "nominal":
     VAR = dict(mass_scale=1.0, delay_ms=0.0, obs_noise=0.0)
 
 
+def _runner() -> cpu.Runner:
+    """One compiled model per worker process, reused by its runs."""
+    if not hasattr(_runner, "r"):
+        _runner.r = cpu.Runner()
+    return _runner.r
+
+
 def landing(args):
     pol, v, s = args
     p, _, _ = policy_io.load_policy(pol)
-    r = cpu.Runner()
+    r = _runner()
     gids = r.mc.foot_geom_ids  # [leg][heel, toe]
     ratio = []  # per control step: (leg 0, leg 1) max |Ft| / Fn of the foot's contacts
 
@@ -78,7 +85,7 @@ def landing(args):
 def walks(args):
     pol, v, s, f, seed = args
     p, _, _ = policy_io.load_policy(pol)
-    out, _, _ = cpu.Runner().run(p, scenario.make(v, s, None, "walking", seed, friction=f,
+    out, _, _ = _runner().run(p, scenario.make(v, s, None, "walking", seed, friction=f,
                                                   **VAR), 10.0)
     return not out["fell"]
 
