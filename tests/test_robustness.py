@@ -566,3 +566,26 @@ def test_knot_es_rounds_10_11_walk_on_low_friction_where_the_last_policy_fell(ru
     assert metrics.acceptance(r), {k: r[k] for k in ("fell", "mean_speed", "mean_stance_knee_deg")}
     r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="old")
     assert not r0["fell"] and r0["mean_speed"] < 0.9 * 1.8, r0["mean_speed"]
+
+
+def test_knot_es_rounds_12_13_walk_2ms_and_0_6ms_downhill_where_the_last_policy_fell(runner):
+    """Issue 13, item 2: knot_es round 12 scored the 2.0 m/s -10 deg knot on high-friction draws
+    (``--friction 0.9:1.2``: there the old policy fell in its first steps, and it walked on low
+    friction), round 13 the 0.6 m/s -10 deg knot (``experiments/results/knot_es_2026-12-21b/``);
+    both picks were adopted on their speed rows (10 draws per cell, draw seeds 1-2: 2.0 m/s 96 ->
+    99 and 0.6 m/s 95 -> 97 of 100). Two of those validation runs (8 ms, noise 0.02): at 2.0 m/s
+    -10 deg (mass x1.004, friction 1.17, seed 0) and 0.6 m/s -10 deg (mass x0.911, friction 0.68,
+    seed 9) the shipped latency policy is accepted and the one it replaced
+    (``base_latency_8ms.npz`` there) falls."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy("experiments/results/knot_es_2026-12-21b/base_latency_8ms.npz")[0]
+    for v, m, f, seed in [(2.0, 1.003546487410077, 1.1653245874281546, 0),
+                          (0.6, 0.9110365722028448, 0.6836193383092947, 9)]:
+        scn = scenario.make(v, -10.0, None, "walking", seed, mass_scale=m, friction=f,
+                            delay_ms=8.0, obs_noise=0.02)
+        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        assert metrics.acceptance(r), (v, {k: r[k] for k in ("fell", "mean_speed",
+                                                             "mean_stance_knee_deg")})
+        assert cpu.replay_json(runner, old, scn, 10.0, policy="old")[0]["fell"], v
