@@ -13,11 +13,13 @@ U(0.5, 1.2), 8 ms delay, observation noise 0.02; one draw per cell and start see
 every candidate; ``--friction LO:HI`` draws the scoring runs' friction from U(LO, HI) instead, a
 stress test for a knot that slips). The best candidate is kept only if it also scores at least
 the base on ``--draws`` held-out draws (other start seeds, the combined variation's friction), so
-a pick is not a fit to its own draws.
+a pick is not a fit to its own draws. With ``--row-check D,...`` it must then also beat the
+base on its whole speed row (``mjx-walk grid --speeds V --seeds 10 --draw-seed D``, the check
+that decided every adoption since round 7, before done by hand).
 
     python experiments/knot_es.py --base POLICY.npz --out DIR --knots 1.2:10,1.6:10
         [--generations 16] [--popsize 10] [--draws 3] [--first-draw 0] [--sigma 1.0]
-        [--duration 8] [--friction LO:HI]
+        [--duration 8] [--friction LO:HI] [--row-check 1,2]
 
 Writes ``OUT/knot_es.json`` (per knot: fitness by generation, the pick, its held-out check) and
 ``OUT/policy.npz`` (the base with the kept picks).
@@ -85,6 +87,30 @@ def evaluate(pool, ps: list[dict], speed: float, slopes: list[float], seeds, dur
     return out
 
 
+ALL_FOUR = ["--mass-scale", "0.85:1.15", "--friction", "0.5:1.2", "--delay-ms", "8",
+            "--obs-noise", "0.02"]  # issue 13's combined variation, as the grid CLI takes it
+
+
+def row_accepted(policy: Path, speed: float, draws: list[int], duration: float, workers: int,
+                 prefix: Path) -> int:
+    """Accepted runs of ``policy`` on its speed row, the way a pick is validated by hand:
+    ``mjx-walk grid --speeds SPEED --seeds 10 --draw-seed D`` under all four, walking start, for
+    each draw seed D (50 runs each; JSON at ``PREFIX_drawD.json``)."""
+    from mjx_walk import cli
+
+    total = 0
+    for d in draws:
+        f = Path(f"{prefix}_draw{d}.json")
+        rc = cli.main(["grid", "--backend", "cpu", "--policy", str(policy), "--start",
+                       "walking", "--duration", str(duration), *ALL_FOUR, "--seeds", "10",
+                       "--draw-seed", str(d), "--speeds", str(speed), "--workers", str(workers),
+                       "--json", str(f)])
+        if rc != 0:
+            raise SystemExit(f"row check: grid exited {rc}")
+        total += sum(bool(r["accepted"]) for r in json.loads(f.read_text()))
+    return total
+
+
 def main() -> None:
     import jax
     import jax.numpy as jnp
@@ -107,7 +133,15 @@ def main() -> None:
                     help="the scoring draws' friction U(LO, HI) instead of U(0.5, 1.2) (a stress "
                          "test, e.g. 0.5:0.7 on a downhill knot); the held-out check keeps the "
                          "combined variation's, so a pick must not lose the usual draws")
+    ap.add_argument("--row-check", default=None, metavar="D[,D...]",
+                    help="a pick that passes the held-out check is kept only if it also has more "
+                         "accepted runs than the base on its speed row (10 start seeds per cell, "
+                         "these grid draw seeds; JSON in OUT/row_check/)")
     a = ap.parse_args()
+    try:
+        row_draws = [] if a.row_check is None else [int(x) for x in a.row_check.split(",")]
+    except ValueError:
+        ap.error("--row-check takes draw seeds, e.g. 1,2")
     fr = None
     if a.friction is not None:
         try:
@@ -157,6 +191,20 @@ def main() -> None:
             (hb, hnb), (hp_, hnp) = evaluate(pool, [chosen, pick], speed, slopes, held_seeds,
                                              a.duration)
             keep = bool(best[0] > f0 and hp_ >= hb)
+            row = None
+            if keep and row_draws:
+                rdir = out / "row_check"
+                rdir.mkdir(exist_ok=True)
+                tag = f"{speed:g}_{P.SLOPE_KNOTS_DEG[j]:+g}"
+                row = {}
+                for name, pol in (("base", chosen), ("pick", pick)):
+                    f = rdir / f"{tag}_{name}.npz"
+                    policy_io.save_policy(f, pol, {"note": f"knot_es row check, {name}"})
+                    row[name] = row_accepted(f, speed, row_draws, a.duration, a.workers,
+                                             rdir / f"row{tag}_{name}")
+                keep = row["pick"] > row["base"]
+                print(f"{speed} {P.SLOPE_KNOTS_DEG[j]:+.0f}: row check, accepted "
+                      f"{row['base']} -> {row['pick']} of {50 * len(row_draws)}", flush=True)
             if keep:
                 chosen = pick
             report["knots"].append({
@@ -165,7 +213,8 @@ def main() -> None:
                 "pick": {"fitness": best[0], "accepted": best[1], "held_fitness": hp_,
                          "held_accepted": hnp,
                          "values": {f"{k}{list(ij)}": float(pick[k][ij]) for k, ij in where}},
-                "kept": keep, "of": len(slopes) * a.draws, "generations": gens})
+                "row_check": row, "kept": keep, "of": len(slopes) * a.draws,
+                "generations": gens})
             print(f"{speed} {P.SLOPE_KNOTS_DEG[j]:+.0f}: base {f0:.3f} ({n0}) held {hb:.3f} "
                   f"({hnb}); pick {best[0]:.3f} ({best[1]}) held {hp_:.3f} ({hnp}); "
                   f"{'kept' if keep else 'not kept'}", flush=True)
