@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 from cell_tune import slots, with_cell  # experiments/cell_tune.py: its knot slots and moves
+from robustness import ALL_FOUR, VARIATIONS  # the report's flags of the combined variation
 from seed_sweep import latency_variation, parse_knots
 
 from mjx_walk import params as P
@@ -87,10 +88,6 @@ def evaluate(pool, ps: list[dict], speed: float, slopes: list[float], seeds, dur
     return out
 
 
-ALL_FOUR = ["--mass-scale", "0.85:1.15", "--friction", "0.5:1.2", "--delay-ms", "8",
-            "--obs-noise", "0.02"]  # issue 13's combined variation, as the grid CLI takes it
-
-
 def row_accepted(policy: Path, speed: float, draws: list[int], duration: float, workers: int,
                  prefix: Path) -> int:
     """Accepted runs of ``policy`` on its speed row, the way a pick is validated by hand:
@@ -102,9 +99,9 @@ def row_accepted(policy: Path, speed: float, draws: list[int], duration: float, 
     for d in draws:
         f = Path(f"{prefix}_draw{d}.json")
         rc = cli.main(["grid", "--backend", "cpu", "--policy", str(policy), "--start",
-                       "walking", "--duration", str(duration), *ALL_FOUR, "--seeds", "10",
-                       "--draw-seed", str(d), "--speeds", str(speed), "--workers", str(workers),
-                       "--json", str(f)])
+                       "walking", "--duration", str(duration), *VARIATIONS[ALL_FOUR],
+                       "--seeds", "10", "--draw-seed", str(d), "--speeds", str(speed),
+                       "--workers", str(workers), "--json", str(f)])
         if rc != 0:
             raise SystemExit(f"row check: grid exited {rc}")
         total += sum(bool(r["accepted"]) for r in json.loads(f.read_text()))
