@@ -11,15 +11,16 @@ is scored (``mjx_walk.optim.fitness.of_runs``) on the knot's cell and those midp
 ``--draws`` walking starts under the combined variation (mass x U(0.85, 1.15), friction
 U(0.5, 1.2), 8 ms delay, observation noise 0.02; one draw per cell and start seed, the same for
 every candidate; ``--friction LO:HI`` draws the scoring runs' friction from U(LO, HI) instead, a
-stress test for a knot that slips). The best candidate is kept only if it also scores at least
-the base on ``--draws`` held-out draws (other start seeds, the combined variation's friction), so
+stress test for a knot that slips; ``--mass-scale LO:HI`` likewise their mass scale). The best
+candidate is kept only if it also scores at least the base on ``--draws`` held-out draws (other
+start seeds, the combined variation's friction and mass), so
 a pick is not a fit to its own draws. With ``--row-check D,...`` it must then also beat the
 base on its whole speed row (``mjx-walk grid --speeds V --seeds 10 --draw-seed D``, the check
 that decided every adoption since round 7, before done by hand).
 
     python experiments/knot_es.py --base POLICY.npz --out DIR --knots 1.2:10,1.6:10
         [--generations 16] [--popsize 10] [--draws 3] [--first-draw 0] [--sigma 1.0]
-        [--duration 8] [--friction LO:HI] [--row-check 1,2]
+        [--duration 8] [--friction LO:HI] [--mass-scale LO:HI] [--row-check 1,2]
 
 Writes ``OUT/knot_es.json`` (per knot: fitness by generation, the pick, its held-out check) and
 ``OUT/policy.npz`` (the base with the kept picks).
@@ -60,9 +61,10 @@ def cells_of(j: int) -> list[float]:
 def _job(args):
     from mjx_walk import cpu
 
-    p, speed, slope, seed, duration, friction = args
+    p, speed, slope, seed, duration, friction, mass = args
     draw = int(1000 * speed + 10 * (slope + 20)) * 100 + seed
-    scn = scenario.make(speed, slope, None, "walking", seed, **latency_variation(draw, friction))
+    scn = scenario.make(speed, slope, None, "walking", seed,
+                        **latency_variation(draw, friction, mass))
     r, _ = cpu.replay_json(_job.runner, p, scn, duration, policy="knot_es")
     return dict({k: r[k] for k in F.RUN_KEYS}, fell=r["fell"], speed_cmd=r["speed_cmd"],
                 slope_deg=r["slope_deg"], accepted=acceptance(r))
@@ -75,10 +77,11 @@ def _init():
 
 
 def evaluate(pool, ps: list[dict], speed: float, slopes: list[float], seeds, duration,
-             friction=None):
+             friction=None, mass=None):
     """Fitness and accepted count of each policy in ``ps`` over ``slopes`` x ``seeds``
-    (``friction``: None for the combined variation's, or (lo, hi) for U(lo, hi))."""
-    jobs = [(p, speed, s, sd, duration, friction) for p in ps for s in slopes for sd in seeds]
+    (``friction``, ``mass``: None for the combined variation's, or (lo, hi) for U(lo, hi))."""
+    jobs = [(p, speed, s, sd, duration, friction, mass) for p in ps for s in slopes
+            for sd in seeds]
     runs = pool.map(_job, jobs, chunksize=2)
     n = len(slopes) * len(seeds)
     out = []
@@ -108,6 +111,19 @@ def row_accepted(policy: Path, speed: float, draws: list[int], duration: float, 
     return total
 
 
+def _range(ap, flag: str, text, lo: float, hi: float):
+    """``LO:HI`` of a stress-test flag as (lo, hi) within [lo, hi], None if not given."""
+    if text is None:
+        return None
+    try:
+        r = tuple(float(x) for x in text.split(":"))
+    except ValueError:
+        r = ()
+    if len(r) != 2 or not lo <= r[0] <= r[1] <= hi:
+        ap.error(f"{flag} LO:HI needs {lo:g} <= LO <= HI <= {hi:g}")
+    return r
+
+
 def main() -> None:
     import jax
     import jax.numpy as jnp
@@ -130,6 +146,9 @@ def main() -> None:
                     help="the scoring draws' friction U(LO, HI) instead of U(0.5, 1.2) (a stress "
                          "test, e.g. 0.5:0.7 on a downhill knot); the held-out check keeps the "
                          "combined variation's, so a pick must not lose the usual draws")
+    ap.add_argument("--mass-scale", dest="mass", default=None, metavar="LO:HI",
+                    help="the scoring draws' mass scale U(LO, HI) instead of U(0.85, 1.15) (a "
+                         "stress test, e.g. 1.0:1.15 where heavy draws miss)")
     ap.add_argument("--row-check", default=None, metavar="D[,D...]",
                     help="a pick that passes the held-out check is kept only if it also has more "
                          "accepted runs than the base on its speed row (10 start seeds per cell, "
@@ -139,14 +158,8 @@ def main() -> None:
         row_draws = [] if a.row_check is None else [int(x) for x in a.row_check.split(",")]
     except ValueError:
         ap.error("--row-check takes draw seeds, e.g. 1,2")
-    fr = None
-    if a.friction is not None:
-        try:
-            fr = tuple(float(x) for x in a.friction.split(":"))
-        except ValueError:
-            fr = ()
-        if len(fr) != 2 or not 0.1 <= fr[0] <= fr[1] <= 2.0:
-            ap.error("--friction LO:HI needs 0.1 <= LO <= HI <= 2")
+    fr, ms = (_range(ap, flag, text, lo, hi) for flag, text, lo, hi in (
+        ("--friction", a.friction, 0.1, 2.0), ("--mass-scale", a.mass, 0.5, 2.0)))
     base, meta, _ = policy_io.load_policy(a.base)
     knots = parse_knots(a.knots)
     fit_seeds = list(range(a.first_draw, a.first_draw + a.draws))
@@ -165,7 +178,7 @@ def main() -> None:
             hp = es.default_params.replace(std_init=a.sigma)
             key = jax.random.PRNGKey(a.seed + 7 * i + j)
             state = es.init(key, jnp.zeros(dim), hp)
-            (f0, n0), = evaluate(pool, [chosen], speed, slopes, fit_seeds, a.duration, fr)
+            (f0, n0), = evaluate(pool, [chosen], speed, slopes, fit_seeds, a.duration, fr, ms)
             best = (f0, n0, np.zeros(dim))
             gens = []
             for g in range(a.generations):
@@ -173,7 +186,7 @@ def main() -> None:
                 z, state = es.ask(k_ask, state, hp)
                 zs = np.asarray(z, dtype=np.float64)
                 res = evaluate(pool, [with_cell(chosen, where, x) for x in zs], speed, slopes,
-                               fit_seeds, a.duration, fr)
+                               fit_seeds, a.duration, fr, ms)
                 fit = np.array([r[0] for r in res])
                 state, _ = es.tell(k_tell, z, jnp.asarray(-fit), state, hp)  # minimises
                 c = int(np.argmax(fit))

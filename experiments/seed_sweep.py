@@ -63,13 +63,15 @@ STARTS = (("walking", 0), ("rest", 1))
 VARY_STARTS = (("walking", 0), ("walking", 1), ("walking", 2))
 
 
-def latency_variation(draw: int, friction: tuple[float, float] | None = None) -> dict:
+def latency_variation(draw: int, friction: tuple[float, float] | None = None,
+                      mass: tuple[float, float] | None = None) -> dict:
     """``scenario.make`` keywords of issue 13's combined variation for the numpy seed ``draw``:
-    mass x U(0.85, 1.15), friction U(0.5, 1.2) (or U(lo, hi) for ``friction`` = (lo, hi), from
-    the same draw), 8 ms delay, observation noise 0.02."""
+    mass x U(0.85, 1.15), friction U(0.5, 1.2) (or U(lo, hi) for ``friction`` / ``mass`` =
+    (lo, hi), from the same draw), 8 ms delay, observation noise 0.02."""
     u = np.random.default_rng(draw).uniform(size=2)
     fr = 0.5 + 0.7 * u[1] if friction is None else friction[0] + (friction[1] - friction[0]) * u[1]
-    return dict(mass_scale=0.85 + 0.3 * u[0], friction=fr, delay_ms=8.0, obs_noise=0.02)
+    ms = 0.85 + 0.3 * u[0] if mass is None else mass[0] + (mass[1] - mass[0]) * u[0]
+    return dict(mass_scale=ms, friction=fr, delay_ms=8.0, obs_noise=0.02)
 
 
 def _job(args):
