@@ -4,12 +4,13 @@
 # Each policy: `mjx-walk grid --backend mjx` under all four (mass x U(0.85, 1.15), friction
 # U(0.5, 1.2), 8 ms delay, observation noise 0.02), walking start, 10 s, SEEDS runs per cell
 # (seed 0 the nominal start, the others perturbed; every run its own draw from DRAW_SEED), in
-# one batched call; JSON per policy in $OUT (the policy file's parent folder and stem).
+# one batched call; JSON per policy in $OUT (the policy file's parent folder and stem, the draw
+# seed and the seeds, so that several draws of one policy do not overwrite each other).
 set -u
 seeds=$1; draw=$2; shift 2
 . experiments/gpu_env.sh
 for p in "$@"; do
-  name=$(basename "$(dirname "$p")")_$(basename "$p" .npz)
+  name=$(basename "$(dirname "$p")")_$(basename "$p" .npz)_draw${draw}_seeds${seeds}
   t0=$SECONDS
   python3 -m mjx_walk.cli grid --backend mjx --policy "$p" \
     --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 --duration 10 \
