@@ -1,0 +1,37 @@
+"""Accepted runs per policy and draw, and the shipped policy's misses per grid cell over its
+draws, from this folder's grid JSONs (``{backend}_{policy}_draw{D}_seeds{N}.json``):
+
+    python experiments/results/heldout_1000_2026-12-21/summarize.py [FOLDER]
+"""
+
+import collections
+import json
+import re
+import sys
+from pathlib import Path
+
+here = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).parent)
+runs = collections.defaultdict(dict)  # (backend, policy) -> draw -> runs
+for f in sorted(here.glob("*_draw*_seeds*.json")):
+    m = re.match(r"(cpu|mjx)_(.+)_draw(\d+)_seeds\d+\.json", f.name)
+    runs[(m[1], m[2])][int(m[3])] = json.loads(f.read_text())
+print("| backend | policy | " + " | ".join(f"draw {d}" for d in range(4, 8)) + " | all |")
+print("|---" * 7 + "|")
+for (be, pol), by in sorted(runs.items()):
+    cells = [f"{sum(r['accepted'] for r in by[d])} / {len(by[d])}" if d in by else ""
+             for d in range(4, 8)]
+    n = sum(len(v) for v in by.values())
+    acc = sum(r["accepted"] for v in by.values() for r in v)
+    print(f"| {be} | {pol} | " + " | ".join(cells) + f" | {acc} / {n} ({100 * acc / n:.1f} %) |")
+for key in sorted(runs):
+    if key[0] != "mjx" or not key[1].startswith("checkpoints"):
+        continue
+    allr = [r for v in runs[key].values() for r in v]
+    miss = collections.Counter((r["speed_cmd"], r["slope_deg"]) for r in allr if not r["accepted"])
+    fell = collections.Counter((r["speed_cmd"], r["slope_deg"]) for r in allr if r["fell"])
+    low = collections.Counter((r["speed_cmd"], r["slope_deg"]) for r in allr
+                              if not r["accepted"] and r["friction"] < 0.7)
+    n = collections.Counter((r["speed_cmd"], r["slope_deg"]) for r in allr)
+    print(f"\n{key[1]} ({key[0]}, {len(allr)} runs): misses per cell (falls, friction < 0.7)")
+    for c, k in sorted(miss.items(), key=lambda x: -x[1]):
+        print(f"  {c[0]:.1f} m/s {c[1]:+.0f} deg: {k} of {n[c]} ({fell[c]} falls, {low[c]} low)")
