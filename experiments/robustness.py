@@ -65,6 +65,9 @@ VARIATIONS = {
 }
 VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
 LATENCY_POLICY = "checkpoints/latency_8ms.npz"
+# Committed counts of 1,000-run grids (MJX on a GPU, or the CPU runner) per policy and draw
+# seed, with each policy's sha256 (experiments/results/heldout_1000_2026-12-21/summarize.py)
+AT_SCALE = ROOT / "experiments" / "results" / "heldout_1000_2026-12-21" / "at_scale.json"
 HELD_OUT = "all, held-out draw (`--draw-seed 1`)"
 HELD_OUT_3 = "all, held-out draws, 3 per cell (`--draw-seed 1 --seeds 3`, 150 runs)"
 HELD_OUT_3B = "all, held-out draws, 3 per cell (`--draw-seed 2 --seeds 3`, 150 runs)"
@@ -252,6 +255,37 @@ def last_stage_line(policy: str) -> str:
             f"{seen} and {rand}.")
 
 
+def at_scale_lines(policy: str) -> list[str]:
+    """The report's lines on :data:`AT_SCALE`: per policy file (``policy``, the latency
+    section's, first) and backend, accepted runs per draw seed and in all; counts of a policy
+    file whose content has changed since are marked with the sha256 they were made with."""
+    import hashlib
+
+    if not AT_SCALE.exists():
+        return []
+
+    def sha(path: str) -> str:
+        f = ROOT / path
+        return hashlib.sha256(f.read_bytes()).hexdigest() if f.exists() else ""
+
+    groups: dict[tuple, list] = {}
+    for e in json.loads(AT_SCALE.read_text()):
+        now = sha(e["policy"]) == e["sha256"]
+        key = (not (now and e["policy"] == policy), e["policy"], e["sha256"], now, e["backend"])
+        groups.setdefault(key, []).append(e)
+    lines = []
+    for (other, pol, h, now, be), es in sorted(groups.items()):
+        acc, n = sum(e["accepted"] for e in es), sum(e["runs"] for e in es)
+        draws = ", ".join(f"{e['accepted']}/{e['runs']} (draw {e['draw_seed']})" for e in es)
+        who = f"`{pol}`" + ("" if now else f" as of sha256 {h[:12]} (changed since)")
+        who += "" if other else " (this section's policy)"
+        lines.append(f"- {who}, {'MJX on one NVIDIA H100' if be == 'mjx' else 'CPU runner'}: "
+                     f"{draws}; **{acc}/{n} ({100 * acc / n:.1f} %)**")
+    return ["At scale: `mjx-walk grid` under all four, walking start, 10 s, 20 runs per cell "
+            "(`--seeds 20`), 1,000 runs per draw seed (4 and up: draws nothing else used), from "
+            f"`{AT_SCALE.relative_to(ROOT)}`:", "", *lines, ""]
+
+
 def write_report(out: Path, data: dict) -> None:
     md = ["# Robustness of the shipped policy (issue 13)", "",
           f"Policy `{data['policy']}`; machine: {data['machine']}. Regenerate with "
@@ -351,7 +385,7 @@ def write_report(out: Path, data: dict) -> None:
                "every run's friction to 0.55, the low end of the range: a third of the "
                "held-out runs have friction below 0.7 and half their misses are there "
                "(`experiments/results/touchdown_slip_2026-12-21/`: the swing foot lands "
-               "moving forward and skids).", ""]
+               "moving forward and skids).", "", *at_scale_lines(L["policy"])]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "
