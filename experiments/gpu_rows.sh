@@ -9,13 +9,16 @@
 # row's knots from the policy with the most accepted runs on that row (the base on a tie); then
 # the base and the assembled policy on each held-out draw. Everything in $OUT/rows.tgz (grid
 # JSONs, assembled.npz, assemble.txt) and the summary lines in $OUT/rows.txt.
+# GRID_FLAGS replaces "--backend mjx --seeds 20 --duration 10" and NO_ENV=1 skips the wheel
+# install (a quick check on the CPU: GRID_FLAGS="--backend cpu --seeds 1 --duration 1").
 set -u
 sel=$1; held=$2; shift 2
-. experiments/gpu_env.sh
+[ -n "${NO_ENV:-}" ] || . experiments/gpu_env.sh
 w=/tmp/rows; rm -rf $w; mkdir -p $w/sel $w/held
 grid() {  # POLICY DRAW JSON
-  python3 -m mjx_walk.cli grid --backend mjx --policy "$1" --mass-scale 0.85:1.15 \
-    --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 --duration 10 --seeds 20 --draw-seed "$2" \
+  python3 -m mjx_walk.cli grid ${GRID_FLAGS:---backend mjx --seeds 20 --duration 10} \
+    --policy "$1" --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 \
+    --draw-seed "$2" \
     --json "$3" 2>&1 | grep -v -i warp | tail -1 | sed "s|^|$(basename "$3" .json): |" \
     | tee -a "$OUT/rows.txt"
 }
@@ -26,8 +29,9 @@ for p in "$@"; do
   for d in $sel; do f=$w/sel/$(name "$p")_draw${d}.json; grid "$p" "$d" "$f"; js+=("$f"); done
   args+=("$p:$(IFS=,; echo "${js[*]}")")
 done
-python3 experiments/assemble_rows.py $w/assembled.npz "${args[@]}" 2>&1 | grep -v -i warp \
-  | tee $w/assemble.txt | tee -a "$OUT/rows.txt"
+python3 experiments/assemble_rows.py $w/assembled.npz "${args[@]}" > $w/assemble.txt 2>&1 \
+  || { cat $w/assemble.txt; exit 1; }
+grep -v -i warp $w/assemble.txt | tee -a "$OUT/rows.txt"
 for d in $held; do
   grid "$1" "$d" $w/held/$(name "$1")_draw${d}.json
   grid $w/assembled.npz "$d" $w/held/assembled_draw${d}.json
