@@ -279,7 +279,7 @@ def at_scale_lines(policy: str) -> list[str]:
         draws = ", ".join(f"{e['accepted']}/{e['runs']} (draw {e['draw_seed']})" for e in es)
         who = f"`{pol}`" + ("" if now else f" as of sha256 {h[:12]} (changed since)")
         who += "" if other else " (this section's policy)"
-        lines.append(f"- {who}, {'MJX on one NVIDIA H100' if be == 'mjx' else 'CPU runner'}: "
+        lines.append(f"- {who}, {'MJX on a GPU (H100, H200)' if be == 'mjx' else 'CPU runner'}: "
                      f"{draws}; **{acc}/{n} ({100 * acc / n:.1f} %)**")
     return ["At scale: `mjx-walk grid` under all four, walking start, 10 s, 20 runs per cell "
             "(`--seeds 20`), 1,000 runs per draw seed (4 and up: draws nothing else used), from "

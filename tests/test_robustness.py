@@ -589,3 +589,35 @@ def test_knot_es_rounds_12_13_walk_2ms_and_0_6ms_downhill_where_the_last_policy_
         assert metrics.acceptance(r), (v, {k: r[k] for k in ("fell", "mean_speed",
                                                              "mean_stance_knee_deg")})
         assert cpu.replay_json(runner, old, scn, 10.0, policy="old")[0]["fell"], v
+
+
+def test_gpu_graded_rows_walk_where_the_last_latency_policy_missed(runner):
+    """Issue 13, item 2: three rows of the latency policy chosen on the GPU
+    (``experiments/gpu_rows.sh``: 200 MJX runs per row on draw seeds 8-9, then draws 10-11;
+    ``experiments/results/knot_es_2026-12-21c/``): 1.6 m/s with the speed trim on at -10 deg,
+    0.8 m/s with a straighter stance knee at +10 deg, 1.2 m/s with knot_es round 17's pick at
+    +10 deg. Held-out runs of that grading, replayed in plain MuJoCo (8 ms, noise 0.02): a heavy
+    robot at 1.6 m/s -10 deg and a light one at 0.8 m/s +10 deg walk slow under the policy it
+    replaced (``base_latency_8ms.npz`` there) and are accepted now; at 1.2 m/s +5 deg (between
+    the level and +10 deg knots) the mean stance knee drops from about 10 to about 5 deg."""
+    from mjx_walk import cpu, metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    old = load_policy("experiments/results/knot_es_2026-12-21c/base_latency_8ms.npz")[0]
+
+    def run(p, v, s, seed, m, f):
+        scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f,
+                            delay_ms=8.0, obs_noise=0.02)
+        return cpu.replay_json(runner, p, scn, 10.0, policy="rows")[0]
+
+    for case in [(1.6, -10.0, 12, 1.146387298188078, 0.7157312152354249),
+                 (0.8, 10.0, 3, 0.8668481776998256, 1.0599411403623766)]:
+        r_new, r_old = run(new, *case), run(old, *case)
+        assert metrics.acceptance(r_new), (case, r_new["mean_speed"], r_new["fell"])
+        assert not r_old["fell"] and r_old["mean_speed"] < 0.9 * case[0], (
+            case, r_old["mean_speed"])
+    case = (1.2, 5.0, 19, 0.9452722398636716, 0.7678435653038632)
+    r_new, r_old = run(new, *case), run(old, *case)
+    assert metrics.acceptance(r_new)
+    assert r_new["mean_stance_knee_deg"] < 6.5 < 9.0 < r_old["mean_stance_knee_deg"], (
+        r_new["mean_stance_knee_deg"], r_old["mean_stance_knee_deg"])

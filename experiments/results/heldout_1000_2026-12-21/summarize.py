@@ -51,7 +51,8 @@ for (be, pol), by in sorted(runs.items()):
     acc = sum(r["accepted"] for v in by.values() for r in v)
     print(f"| {be} | {pol} | " + " | ".join(cells) + f" | {acc} / {n} ({100 * acc / n:.1f} %) |")
 for key in sorted(runs):
-    if key[0] != "mjx" or not key[1].startswith("checkpoints"):
+    if key[0] != "mjx" or key[1] not in ("checkpoints_latency_8ms",
+                                         "knot_es_2026-12-21c_base_latency_8ms"):
         continue
     allr = [r for v in runs[key].values() for r in v]
     miss = collections.Counter((r["speed_cmd"], r["slope_deg"]) for r in allr if not r["accepted"])
