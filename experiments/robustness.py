@@ -370,7 +370,9 @@ def write_report(out: Path, data: dict) -> None:
                "`experiments/results/knot_es_2026-12-18/`, `knot_es_2026-12-21/`, "
                "`knot_es_2026-12-21b/`: some knots scored on low-friction draws, 2.0 m/s -10 "
                "deg on high-friction ones; the last ten picks adopted on a validation of their "
-               "speed row, 10 draws per cell). "
+               "speed row, 10 draws per cell), then three speed rows (0.8, 1.2, 1.6 m/s) taken "
+               "from variants graded on a GPU, 200 MJX runs per row "
+               "(`experiments/gpu_rows.sh`, `experiments/results/knot_es_2026-12-21c/`). "
                "The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",

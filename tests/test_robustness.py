@@ -509,6 +509,16 @@ def test_knot_es_later_rounds_walk_where_round_2_fell_or_walked_slow(runner):
     assert not uphill["fell"] and uphill["mean_speed"] < 0.9 * 1.2, uphill["mean_speed"]
 
 
+def _latency_run(runner, p, v, s, m, f, seed) -> dict:
+    """One 10 s plain-MuJoCo replay (JSON dict) of policy params ``p`` at ``v`` m/s, ``s`` deg,
+    walking start ``seed``, mass scale ``m``, friction ``f``, 8 ms delay, noise 0.02."""
+    from mjx_walk import cpu
+
+    scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f, delay_ms=8.0,
+                        obs_noise=0.02)
+    return cpu.replay_json(runner, p, scn, 10.0, policy="latency")[0]
+
+
 def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
     """Issue 13, item 2: the picks of knot_es rounds 7-8 at 1.6 m/s (-10 and 0 deg knots) and
     0.8 m/s +10 deg, each adopted on a validation of its speed row (10 draws per cell, `mjx-walk
@@ -517,15 +527,13 @@ def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
     shipped latency policy is accepted as on the grid and round 5's (``round5/policy.npz``, shipped
     before) walks more than 10 % slow; at 0.8 m/s +10 deg (mass x1.048, friction 0.67, seed 0)
     the shipped one walks 10 s and round 5's falls."""
-    from mjx_walk import cpu, metrics
+    from mjx_walk import metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]
     old = load_policy("experiments/results/knot_es_2026-12-18/round5/policy.npz")[0]
 
-    def run(p, v, s, m, f, seed):
-        scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f,
-                            delay_ms=8.0, obs_noise=0.02)
-        return cpu.replay_json(runner, p, scn, 10.0, policy="knot_es")[0]
+    def run(p, *case):
+        return _latency_run(runner, p, *case)
 
     level = (1.6, 0.0, 1.106568092286121, 1.102898447324368, 8)
     r, r0 = run(new, *level), run(old, *level)
@@ -600,24 +608,18 @@ def test_gpu_graded_rows_walk_where_the_last_latency_policy_missed(runner):
     robot at 1.6 m/s -10 deg and a light one at 0.8 m/s +10 deg walk slow under the policy it
     replaced (``base_latency_8ms.npz`` there) and are accepted now; at 1.2 m/s +5 deg (between
     the level and +10 deg knots) the mean stance knee drops from about 10 to about 5 deg."""
-    from mjx_walk import cpu, metrics
+    from mjx_walk import metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]
     old = load_policy("experiments/results/knot_es_2026-12-21c/base_latency_8ms.npz")[0]
-
-    def run(p, v, s, seed, m, f):
-        scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f,
-                            delay_ms=8.0, obs_noise=0.02)
-        return cpu.replay_json(runner, p, scn, 10.0, policy="rows")[0]
-
-    for case in [(1.6, -10.0, 12, 1.146387298188078, 0.7157312152354249),
-                 (0.8, 10.0, 3, 0.8668481776998256, 1.0599411403623766)]:
-        r_new, r_old = run(new, *case), run(old, *case)
+    for case in [(1.6, -10.0, 1.146387298188078, 0.7157312152354249, 12),
+                 (0.8, 10.0, 0.8668481776998256, 1.0599411403623766, 3)]:
+        r_new, r_old = _latency_run(runner, new, *case), _latency_run(runner, old, *case)
         assert metrics.acceptance(r_new), (case, r_new["mean_speed"], r_new["fell"])
         assert not r_old["fell"] and r_old["mean_speed"] < 0.9 * case[0], (
             case, r_old["mean_speed"])
-    case = (1.2, 5.0, 19, 0.9452722398636716, 0.7678435653038632)
-    r_new, r_old = run(new, *case), run(old, *case)
+    case = (1.2, 5.0, 0.9452722398636716, 0.7678435653038632, 19)
+    r_new, r_old = _latency_run(runner, new, *case), _latency_run(runner, old, *case)
     assert metrics.acceptance(r_new)
     assert r_new["mean_stance_knee_deg"] < 6.5 < 9.0 < r_old["mean_stance_knee_deg"], (
         r_new["mean_stance_knee_deg"], r_old["mean_stance_knee_deg"])
