@@ -438,6 +438,16 @@ def test_smith_predictor_walks_8ms_delay_where_the_second_order_predictor_falls(
     assert off["fell"]
 
 
+def _latency_run(runner, p, v, s, m, f, seed) -> dict:
+    """One 10 s plain-MuJoCo replay (JSON dict) of policy params ``p`` at ``v`` m/s, ``s`` deg,
+    walking start ``seed``, mass scale ``m``, friction ``f``, 8 ms delay, noise 0.02."""
+    from mjx_walk import cpu
+
+    scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f, delay_ms=8.0,
+                        obs_noise=0.02)
+    return cpu.replay_json(runner, p, scn, 10.0, policy="latency")[0]
+
+
 def test_latency_policy_walks_the_combined_variation_where_the_shipped_policy_falls(runner,
                                                                                     policy):
     """Issue 13, item 2, on six cells (0.4-1.6 m/s, -5..+5 deg) under all four variations at
@@ -445,35 +455,31 @@ def test_latency_policy_walks_the_combined_variation_where_the_shipped_policy_fa
     walks every one 10 s, accepted as on the grid; the shipped policy falls in every one, and
     so does the latency policy with its Smith term off. (The whole grid:
     ``experiments/results/robustness.md``, section "A policy for a robot of known latency".)"""
-    from mjx_walk import cpu, metrics
+    from mjx_walk import metrics
 
     lat = load_policy("checkpoints/latency_8ms.npz")[0]
     off = dict(lat, pred_smith=np.zeros_like(lat["pred_smith"]))
     for v, s in [(1.0, 0.0), (0.6, 0.0), (1.2, -5.0), (0.8, 5.0), (1.6, -5.0), (0.4, 0.0)]:
-        scn = scenario.make(v, s, None, "walking", 0, mass_scale=0.9, friction=0.6,
-                            delay_ms=8.0, obs_noise=0.02)
-        r, _ = cpu.replay_json(runner, lat, scn, 10.0, policy="latency")
+        r = _latency_run(runner, lat, v, s, 0.9, 0.6, 0)
         assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed")})
         for other in (policy, off):
-            assert cpu.replay_json(runner, other, scn, 10.0, policy="other")[0]["fell"], (v, s)
+            assert _latency_run(runner, other, v, s, 0.9, 0.6, 0)["fell"], (v, s)
 
 
 def _new_accepted_old_not(runner, old_path: str, cells) -> list[dict]:
     """Each (speed, slope deg, mass scale, friction) of ``cells`` under 8 ms and noise 0.02, 10 s
     from a walking start: the shipped latency policy accepted as on the grid, the policy at
     ``old_path`` not; the old policy's runs, for the caller's checks."""
-    from mjx_walk import cpu, metrics
+    from mjx_walk import metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]
     old = load_policy(old_path)[0]
     olds = []
     for v, s, m, f in cells:
-        scn = scenario.make(v, s, None, "walking", 0, mass_scale=m, friction=f, delay_ms=8.0,
-                            obs_noise=0.02)
-        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        r = _latency_run(runner, new, v, s, m, f, 0)
         assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
                                                                 "mean_stance_knee_deg")})
-        r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="old")
+        r0 = _latency_run(runner, old, v, s, m, f, 0)
         assert not metrics.acceptance(r0), (v, s)
         olds.append(r0)
     return olds
@@ -509,16 +515,6 @@ def test_knot_es_later_rounds_walk_where_round_2_fell_or_walked_slow(runner):
     assert not uphill["fell"] and uphill["mean_speed"] < 0.9 * 1.2, uphill["mean_speed"]
 
 
-def _latency_run(runner, p, v, s, m, f, seed) -> dict:
-    """One 10 s plain-MuJoCo replay (JSON dict) of policy params ``p`` at ``v`` m/s, ``s`` deg,
-    walking start ``seed``, mass scale ``m``, friction ``f``, 8 ms delay, noise 0.02."""
-    from mjx_walk import cpu
-
-    scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f, delay_ms=8.0,
-                        obs_noise=0.02)
-    return cpu.replay_json(runner, p, scn, 10.0, policy="latency")[0]
-
-
 def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
     """Issue 13, item 2: the picks of knot_es rounds 7-8 at 1.6 m/s (-10 and 0 deg knots) and
     0.8 m/s +10 deg, each adopted on a validation of its speed row (10 draws per cell, `mjx-walk
@@ -532,16 +528,13 @@ def test_knot_es_rounds_7_8_walk_where_round_5_fell_or_walked_slow(runner):
     new = load_policy("checkpoints/latency_8ms.npz")[0]
     old = load_policy("experiments/results/knot_es_2026-12-18/round5/policy.npz")[0]
 
-    def run(p, *case):
-        return _latency_run(runner, p, *case)
-
     level = (1.6, 0.0, 1.106568092286121, 1.102898447324368, 8)
-    r, r0 = run(new, *level), run(old, *level)
+    r, r0 = _latency_run(runner, new, *level), _latency_run(runner, old, *level)
     assert metrics.acceptance(r), {k: r[k] for k in ("fell", "mean_speed",
                                                      "mean_stance_knee_deg")}
     assert not r0["fell"] and r0["mean_speed"] < 0.9 * 1.6, r0["mean_speed"]
     uphill = (0.8, 10.0, 1.048106614156157, 0.6718865870702243, 0)
-    r, r0 = run(new, *uphill), run(old, *uphill)
+    r, r0 = _latency_run(runner, new, *uphill), _latency_run(runner, old, *uphill)
     assert not r["fell"] and r["mean_speed"] > 0.6, r["mean_speed"]
     assert r0["fell"]
 
@@ -556,23 +549,20 @@ def test_knot_es_rounds_10_11_walk_on_low_friction_where_the_last_policy_fell(ru
     friction 0.52, seed 4) the shipped latency policy is accepted as on the grid and the one it
     replaced (``base_latency_8ms.npz`` there) falls; at 1.8 m/s +10 deg (mass x1.081, friction
     0.65, seed 1) the shipped one is accepted and the old one walks more than 10 % slow."""
-    from mjx_walk import cpu, metrics
+    from mjx_walk import metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]
     old = load_policy("experiments/results/knot_es_2026-12-21/base_latency_8ms.npz")[0]
     for v, s, m, f, seed in [(0.6, -10.0, 0.9284836402747949, 0.7089438003898862, 0),
                              (0.8, -10.0, 1.0148781063019179, 0.5192913792701479, 4)]:
-        scn = scenario.make(v, s, None, "walking", seed, mass_scale=m, friction=f,
-                            delay_ms=8.0, obs_noise=0.02)
-        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        r = _latency_run(runner, new, v, s, m, f, seed)
         assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
                                                                 "mean_stance_knee_deg")})
-        assert cpu.replay_json(runner, old, scn, 10.0, policy="old")[0]["fell"], (v, s)
-    scn = scenario.make(1.8, 10.0, None, "walking", 1, mass_scale=1.0805550996688762,
-                        friction=0.6481723198252574, delay_ms=8.0, obs_noise=0.02)
-    r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        assert _latency_run(runner, old, v, s, m, f, seed)["fell"], (v, s)
+    case = (1.8, 10.0, 1.0805550996688762, 0.6481723198252574, 1)
+    r = _latency_run(runner, new, *case)
     assert metrics.acceptance(r), {k: r[k] for k in ("fell", "mean_speed", "mean_stance_knee_deg")}
-    r0, _ = cpu.replay_json(runner, old, scn, 10.0, policy="old")
+    r0 = _latency_run(runner, old, *case)
     assert not r0["fell"] and r0["mean_speed"] < 0.9 * 1.8, r0["mean_speed"]
 
 
@@ -585,18 +575,16 @@ def test_knot_es_rounds_12_13_walk_2ms_and_0_6ms_downhill_where_the_last_policy_
     -10 deg (mass x1.004, friction 1.17, seed 0) and 0.6 m/s -10 deg (mass x0.911, friction 0.68,
     seed 9) the shipped latency policy is accepted and the one it replaced
     (``base_latency_8ms.npz`` there) falls."""
-    from mjx_walk import cpu, metrics
+    from mjx_walk import metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]
     old = load_policy("experiments/results/knot_es_2026-12-21b/base_latency_8ms.npz")[0]
     for v, m, f, seed in [(2.0, 1.003546487410077, 1.1653245874281546, 0),
                           (0.6, 0.9110365722028448, 0.6836193383092947, 9)]:
-        scn = scenario.make(v, -10.0, None, "walking", seed, mass_scale=m, friction=f,
-                            delay_ms=8.0, obs_noise=0.02)
-        r, _ = cpu.replay_json(runner, new, scn, 10.0, policy="knot_es")
+        r = _latency_run(runner, new, v, -10.0, m, f, seed)
         assert metrics.acceptance(r), (v, {k: r[k] for k in ("fell", "mean_speed",
                                                              "mean_stance_knee_deg")})
-        assert cpu.replay_json(runner, old, scn, 10.0, policy="old")[0]["fell"], v
+        assert _latency_run(runner, old, v, -10.0, m, f, seed)["fell"], v
 
 
 def test_gpu_graded_rows_walk_where_the_last_latency_policy_missed(runner):
