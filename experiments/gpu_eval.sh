@@ -9,11 +9,11 @@
 set -u
 seeds=$1; draw=$2; shift 2
 . experiments/gpu_env.sh
+. experiments/all_four.sh
 for p in "$@"; do
   name=$(basename "$(dirname "$p")")_$(basename "$p" .npz)_draw${draw}_seeds${seeds}
   t0=$SECONDS
-  python3 -m mjx_walk.cli grid --backend mjx --policy "$p" \
-    --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 --duration 10 \
+  python3 -m mjx_walk.cli grid --backend mjx --policy "$p" $ALL_FOUR_FLAGS --duration 10 \
     --seeds "$seeds" --draw-seed "$draw" --json "$OUT/grid_${name}.json" 2>&1 | grep -v -i warp \
     | tail -1
   echo "$name: $((SECONDS - t0)) s wall (with the compile)"

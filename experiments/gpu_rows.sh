@@ -14,12 +14,11 @@
 set -u
 sel=$1; held=$2; shift 2
 [ -n "${NO_ENV:-}" ] || . experiments/gpu_env.sh
+. experiments/all_four.sh
 w=/tmp/rows; rm -rf $w; mkdir -p $w/sel $w/held
 grid() {  # POLICY DRAW JSON
   python3 -m mjx_walk.cli grid ${GRID_FLAGS:---backend mjx --seeds 20 --duration 10} \
-    --policy "$1" --mass-scale 0.85:1.15 --friction 0.5:1.2 --delay-ms 8 --obs-noise 0.02 \
-    --draw-seed "$2" \
-    --json "$3" 2>&1 | grep -v -i warp | tail -1 | sed "s|^|$(basename "$3" .json): |" \
+    --policy "$1" $ALL_FOUR_FLAGS --draw-seed "$2" --json "$3" 2>&1 | grep -v -i warp | tail -1 | sed "s|^|$(basename "$3" .json): |" \
     | tee -a "$OUT/rows.txt"
 }
 name() { echo "$(basename "$(dirname "$1")")_$(basename "$1" .npz)"; }
