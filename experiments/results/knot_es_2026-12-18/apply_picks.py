@@ -19,15 +19,21 @@ from knot_es import knot_slots  # noqa: E402
 from mjx_walk import policy_io  # noqa: E402
 
 
+def apply_pick(p: dict, report: str | Path, v: float, s: float) -> None:
+    """Write the pick of knot ``v`` m/s, ``s`` deg from ``report`` (a ``knot_es.json``) into the
+    parameter dict ``p`` (in place)."""
+    rows = json.loads(Path(report).read_text())["knots"]
+    (row,) = [r for r in rows if np.isclose(r["speed"], v) and np.isclose(r["slope_deg"], s)]
+    for k, ij in knot_slots(v, s):
+        p[k][ij] = row["pick"]["values"][f"{k}{list(ij)}"]
+
+
 def main() -> None:
     base, out, report, knots = sys.argv[1:5]
     p, meta, ctrl = policy_io.load_policy(base)
-    rows = json.loads(Path(report).read_text())["knots"]
     for text in knots.split(","):
         v, s = (float(x) for x in text.split(":"))
-        (row,) = [r for r in rows if np.isclose(r["speed"], v) and np.isclose(r["slope_deg"], s)]
-        for k, ij in knot_slots(v, s):
-            p[k][ij] = row["pick"]["values"][f"{k}{list(ij)}"]
+        apply_pick(p, report, v, s)
     note = meta.get("note", "") + f"; picks of {report} at {knots}"
     policy_io.save_policy(out, p, dict(meta, note=note), controller=ctrl)
 

@@ -1,4 +1,4 @@
-"""The two variants of the shipped latency policy graded row by row on the GPU
+"""The two variants of the latency policy (as shipped before them) graded row by row on the GPU
 (``experiments/gpu_rows.sh``), from the repo root:
 
     python experiments/results/knot_es_2026-12-21c/make_variants.py
@@ -18,25 +18,19 @@ runs, 94 -> 91): the GPU grades every variant on 200 runs per row.
   slow and the trim was off there.
 """
 
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import params as P
-from mjx_walk import policy_io
-
 HERE = Path(__file__).parent
-BASE = "checkpoints/latency_8ms.npz"
+sys.path.insert(0, str(HERE.parent / "knot_es_2026-12-18"))
+from apply_picks import apply_pick  # noqa: E402  (a knot_es.json pick into a policy)
 
+from mjx_walk import params as P  # noqa: E402
+from mjx_walk import policy_io  # noqa: E402
 
-def pick(p: dict, report: Path, speed: float, slope: float) -> None:
-    rows = json.loads(report.read_text())["knots"]
-    (row,) = [r for r in rows
-              if np.isclose(r["speed"], speed) and np.isclose(r["slope_deg"], slope)]
-    for key, val in row["pick"]["values"].items():
-        name, idx = key.split("[", 1)
-        p[name][tuple(int(i) for i in idx.rstrip("]").split(","))] = val
+BASE = HERE / "base_latency_8ms.npz"  # the latency policy the variants were made from
 
 
 def main() -> None:
@@ -51,7 +45,7 @@ def main() -> None:
         if name == "v2":
             p["st_knee"][P.speed_index(1.2), j10] = 0.15
         for rnd, v, sl in picks:
-            pick(p, HERE / f"round{rnd}" / "knot_es.json", v, sl)
+            apply_pick(p, HERE / f"round{rnd}" / "knot_es.json", v, sl)
         note = (f"latency_8ms with st_knee(0.8, +10) {knee}, speed-trim gain(1.6, -10) {trim}, "
                 + ("st_knee(1.2, +10) 0.15, " if name == "v2" else "") +
                 "knot_es picks " + ", ".join(f"{v:g}:{sl:+g} (round {r})" for r, v, sl in picks))
