@@ -81,7 +81,7 @@ def main() -> None:
                     base=base, progress=False)
     rec = {k: r[k] for k in ("fitness_best", "generations", "env_steps")}
     rec.update(chunk_wall_s=round(time.perf_counter() - t0, 1), device=device_name(),
-               popsize=cfg["popsize"], regions=len(cfg["speeds"]),
+               popsize=cfg["popsize"], regions=len(es.region_labels(cfg)) or 1,
                date=time.strftime("%Y-%m-%d %H:%M:%S"))
     with open(out / "chunks.jsonl", "a") as f:
         f.write(json.dumps(rec) + "\n")

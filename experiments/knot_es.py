@@ -34,7 +34,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
-from cell_tune import slots, with_cell  # experiments/cell_tune.py: its knot slots and moves
+from cell_tune import with_cell  # experiments/cell_tune.py: its moves (0.1 of the bounds)
 from robustness import ALL_FOUR, VARIATIONS  # the report's flags of the combined variation
 from seed_sweep import latency_variation, parse_knots
 
@@ -45,17 +45,15 @@ from mjx_walk.optim import fitness as F
 
 
 def knot_slots(speed: float, slope_deg: float) -> list[tuple[str, tuple]]:
-    """``cell_tune.slots`` of the knot, one slot per number (the speed trim's three apart)."""
-    lo, _ = P.bounds()
-    return [(k, ij + rest) for k, ij in slots(speed, slope_deg)
-            for rest in np.ndindex(np.shape(lo[k][ij]))]
+    """The knot's numbers as (entry, index) slots (:func:`mjx_walk.params.knot_mask`: every
+    posture-table and ``slope_sched`` number at that speed x slope knot, the speed trim's three
+    apart), the order of :func:`mjx_walk.params.knot_indices`."""
+    i, j = P.speed_index(speed), P.slope_index(slope_deg)
+    return [(k, tuple(int(x) for x in ix)) for k in P.TUNABLE
+            for ix in np.argwhere(P.knot_mask(k, i, j))]
 
 
-def cells_of(j: int) -> list[float]:
-    """The grid slopes (deg) that knot j moves: its own and the midpoints to its neighbours."""
-    s = P.SLOPE_KNOTS_DEG
-    mids = [0.5 * (s[j] + s[n]) for n in (j - 1, j + 1) if 0 <= n < len(s)]
-    return [s[j], *mids]
+cells_of = P.knot_cells_deg  # the grid slopes (deg) that knot j moves
 
 
 def _job(args):

@@ -331,6 +331,29 @@ def region_indices(knot: int, names: tuple[str, ...] = TUNABLE) -> np.ndarray:
     return np.flatnonzero(np.concatenate([region_mask(k, knot).ravel() for k in names]))
 
 
+def knot_mask(name: str, i: int, j: int) -> np.ndarray:
+    """Boolean mask of the elements of entry ``name`` at speed knot ``i`` x slope knot ``j``: a
+    tunable ``table`` or ``slope_sched`` entry's ``[i, j, ...]`` (nothing of other kinds). On
+    a grid speed these act only on the cells between slope knot ``j`` and its neighbours."""
+    m = np.zeros(shapes()[name], dtype=bool)
+    if SPEC[name].tunable and SPEC[name].kind in ("table", "slope_sched"):
+        m[i, j] = True
+    return m
+
+
+def knot_indices(i: int, j: int, names: tuple[str, ...] = TUNABLE) -> np.ndarray:
+    """Indices into :func:`flatten`'s vector of the parameters at speed x slope knot (i, j)
+    (:func:`knot_mask`; the same length for every knot)."""
+    return np.flatnonzero(np.concatenate([knot_mask(k, i, j).ravel() for k in names]))
+
+
+def knot_cells_deg(j: int) -> list[float]:
+    """The grid slopes (deg) that slope knot ``j`` moves: its own (full weight) and the
+    midpoints to its neighbouring knots (half weight)."""
+    s = SLOPE_KNOTS_DEG
+    return [s[j], *(0.5 * (s[j] + s[n]) for n in (j - 1, j + 1) if 0 <= n < len(s))]
+
+
 def default_params() -> dict[str, np.ndarray]:
     """The hand-set default parameter set (float64 numpy arrays)."""
     return {k: e.arrays()[0] for k, e in SPEC.items()}

@@ -203,3 +203,53 @@ def test_midpoint_scenarios_blend_the_region_with_its_neighbours():
     assert set(np.asarray(scn.seed).reshape(3, -1)[:, 12:].ravel()) == {0, 1}
     with pytest.raises(ValueError, match="midpoints"):
         es.validate(dict(cfg, regions="none"))
+
+
+def test_knot_regions_tune_their_own_knot_and_combine_exactly(tmp_path, default_params):
+    """regions "knot": one CMA-ES per speed x slope knot, each moving only that knot's numbers
+    (posture tables, push-off, speed trim) and scored on the cells it moves; two knots at one
+    speed (+10 and -10 deg: cells +10, +5 and -10, -5) combine exactly, so the combined policy
+    scores in each region what that region's ES reported."""
+    from mjx_walk import params as P
+
+    cfg = dict(es.resolve_config("latency_knots"), popsize=4, generations=2, duration=0.6,
+               seeds=1, sigma=2.0, knots=[[0.4, 10], [0.4, -10]])
+    r = es.train_es(tmp_path / "knots", config=copy.deepcopy(cfg), seed=0, progress=False,
+                    base=default_params)
+    p = r["params"]
+    for k in P.TUNABLE:
+        moved = np.argwhere(~np.isclose(np.asarray(p[k]), default_params[k], rtol=1e-6))
+        assert {tuple(m[:2]) for m in moved} <= {(1, 0), (1, 2)}, k
+    assert any(not np.allclose(p[k][1, j], default_params[k][1, j]) for k in ("torso", "st_knee")
+               for j in (0, 2))
+    again = es.Problem(cfg, p)
+    f, _ = again.sharded_evaluate(None)(np.zeros((2, 1, again.dim), np.float32))
+    for lab, got in zip(("k0.4_+10", "k0.4_-10"), np.asarray(f)[:, 0], strict=True):
+        # float32 sums over batches of another shape: equal to 1e-4 (a knot acting on the other
+        # region's cells would move that region's fitness by far more)
+        np.testing.assert_allclose(got, float(r["rows"][-1][f"fitness_best_{lab}"]), rtol=1e-4)
+
+
+def test_knot_scenarios_cover_each_knots_cells_with_their_own_draws():
+    """Each knot region's block: the cells the knot moves (an end knot's own cell twice) x
+    seeds, every run its own start seed (from first_seed) and its own draw of all four; knots
+    off the table or sharing a cell are refused."""
+    from mjx_walk.optim import problem
+
+    cfg = es.validate(dict(es.resolve_config("latency_knots"), seeds=5,
+                           knots=[[1.0, 10], [1.0, -10], [0.2, 0]]))
+    scn = problem.scenarios_of(cfg)
+    sl = np.rad2deg(np.asarray(scn.slope)).reshape(3, 3, 5)
+    np.testing.assert_allclose(sl[:, :, 0], [[10, 5, 10], [-10, -5, -10], [0, -5, 5]])
+    assert (np.asarray(scn.speed).reshape(3, 15) == np.array([[1.0], [1.0], [0.2]])).all()
+    seeds = np.asarray(scn.seed).reshape(3, 15)
+    assert all(len(set(s)) == 15 and s.min() == 1000 for s in seeds)
+    fr, ms = np.asarray(scn.friction), np.asarray(scn.mass_scale)
+    assert len(np.unique(fr)) == fr.size and 0.5 <= fr.min() and fr.max() <= 1.2
+    assert 0.85 <= ms.min() and ms.max() <= 1.15
+    assert set(np.asarray(scn.delay_steps)) == {2} and set(np.asarray(scn.obs_noise)) == {0.02}
+    other = problem.scenarios_of(dict(cfg, first_seed=2000))
+    assert not np.allclose(np.asarray(other.friction), fr)
+    for bad in ([[1.0, 10], [1.0, 0]], [[1.1, 10]], [[1.0, 5]], []):
+        with pytest.raises(ValueError, match="regions 'knot'"):
+            es.validate(dict(cfg, knots=bad))

@@ -33,8 +33,10 @@ from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc
     Problem,
     default_base,
     grid_of,
+    knot_regions,
     population_sharding,
     region_knots,
+    region_labels,
 )
 
 STRATEGIES = ("CMA_ES", "Open_ES", "SNES")
@@ -96,6 +98,22 @@ PRESETS["latency_regions"] = dict(
                "obs_noise": [0.02, 0.02], "seeds": [0, 1, 2, 3, 4, 5]})
 
 
+# Issue 13's item 2 knot by knot on the GPU (``regions: "knot"``): one CMA-ES per speed x slope
+# knot where the latency policy misses most at scale (draws 10-13 of
+# experiments/results/heldout_1000_2026-12-21), each tuning its knot's 12 numbers (posture
+# tables, push-off, speed trim) on the cells it moves x 40 runs (120 per candidate, an end
+# knot's own cell twice), every run its own start seed and draw of all four; 10 s as the grid's
+# measure, the acceptance weighted up (it is what item 2 counts).
+PRESETS["latency_knots"] = dict(
+    PRESETS["grid"], popsize=16, generations=60, sigma=0.7, seeds=40, push_force=[0.0],
+    start=["walking"], duration=10.0, weights=dict(F.DEFAULT_WEIGHTS, accepted=4.0),
+    regions="knot", first_seed=1000,
+    knots=[[1.0, 10], [0.2, 10], [0.2, -10], [1.8, -10], [1.2, 10], [0.8, 10], [0.4, 10],
+           [1.0, -10]],
+    variation={"mass_scale": [0.85, 1.15], "friction": [0.5, 1.2], "delay_ms": [8, 8],
+               "obs_noise": [0.02, 0.02]})
+
+
 def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
     """A config dict from a preset name, a JSON file (overrides on the 'grid' preset), or None."""
     if quick and name_or_path is None:
@@ -126,9 +144,10 @@ def validate(cfg: dict) -> dict:
     if not all(np.isfinite(cfg["speeds"])) or not all(np.isfinite(cfg["slopes_deg"])):
         raise ValueError("speeds and slopes must be finite")
     cfg.setdefault("regions", "none")
-    if cfg["regions"] not in ("none", "speed"):
-        raise ValueError("regions must be 'none' or 'speed'")
+    if cfg["regions"] not in ("none", "speed", "knot"):
+        raise ValueError("regions must be 'none', 'speed' or 'knot'")
     region_knots(cfg)
+    knot_regions(cfg)
     cfg.setdefault("variation", None)
     cfg.setdefault("midpoints", 0)
     if int(cfg["midpoints"]) < 0 or int(cfg["midpoints"]) > int(cfg["seeds"]):
@@ -199,7 +218,8 @@ def train(
       start: ``(first generation, Checkpoint)`` to resume from.
       progress_fn: called with one metrics row per generation (``iteration``, ``fitness_best``
         (mean over regions of each region's best), ``fitness_mean``, ``env_steps``, ``wall_s``,
-        ``term_<name>`` per fitness term, ``fitness_best_v<speed>`` per region).
+        ``term_<name>`` per fitness term, ``fitness_best_<label>`` per region: ``v<speed>`` or
+        ``k<speed>_<slope>``, :func:`mjx_walk.optim.problem.region_labels`).
       policy_params_fn: called with (generation, full params, fitness) when a best improves.
       checkpoint_fn: called with (generation, Checkpoint) after every generation.
       time_budget_s: stop after the first generation that ends past this wall time.
@@ -229,7 +249,7 @@ def train(
         best_f, best_z = np.asarray(ck.best_f), np.asarray(ck.best_z)
     gens = int(cfg["generations"])
     steps_per_gen = R * int(cfg["popsize"]) * (prob.n_env // R) * prob.steps_per_episode
-    speeds = list(cfg["speeds"]) if region_knots(cfg) else []  # one region per speed
+    labels = region_labels(cfg)  # one per region (none with one region)
     t0 = time.perf_counter() - wall0
     t_call = time.perf_counter()
     rows, done = [], first
@@ -264,9 +284,9 @@ def train(
                "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3)}
         row.update({f"term_{k}": float(np.asarray(v)[np.arange(R), i].mean())
                     for k, v in means.items()})
-        if speeds:
-            row.update({f"fitness_best_v{v:g}": float(f)
-                        for v, f in zip(speeds, best_f, strict=True)})
+        if labels:
+            row.update({f"fitness_best_{lab}": float(f)
+                        for lab, f in zip(labels, best_f, strict=True)})
         rows.append(row)
         progress_fn(row)
         checkpoint_fn(g, Checkpoint(state, best_f, best_z, wall, prob.x0,

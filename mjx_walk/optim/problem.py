@@ -35,6 +35,40 @@ def midpoint_speeds(v: float) -> tuple[float, float]:
     return round(float(lo), 6), round(float(hi), 6)
 
 
+KNOT_CELLS = 3  # scenario cells per knot region (a knot's cells cycled to this many)
+
+
+def knot_scenarios(cfg: dict) -> scenario.Scenario:
+    """The scenario batch of ``regions: "knot"``, region-major: for each knot, the grid cells it
+    moves (:func:`mjx_walk.params.knot_cells_deg`, cycled to :data:`KNOT_CELLS`, so an end
+    knot's own cell counts twice and its midpoint once) x ``seeds`` runs, every run its own
+    start seed (``first_seed`` on, so the runs differ from a grid's seeds 0..N-1) and, with a
+    ``variation`` entry, its own draw of it (from ``first_seed``: another ``first_seed``,
+    other draws)."""
+    n, first = int(cfg["seeds"]), int(cfg.get("first_seed", 0))
+    starts = np.atleast_1d(cfg["start"]).tolist()
+    forces = list(cfg["push_force"])
+    out = []
+    for i, j in knot_regions(cfg):
+        cells = P.knot_cells_deg(j)
+        for c in range(KNOT_CELLS):
+            for k in range(n):
+                f = forces[k % len(forces)]
+                push = (f, float(cfg["push_duration"]), float(cfg["push_start"]) + 0.37 * k)
+                out.append(scenario.make(P.SPEED_KNOTS[i], cells[c % len(cells)],
+                                         push if f else None, starts[k % len(starts)],
+                                         seed=first + c * n + k))
+    scn = scenario.stack(out)
+    spec = cfg.get("variation")
+    if spec:
+        spec = variation.validate_sample_spec(spec, n)
+        if sorted(spec["seeds"]) != list(range(n)):
+            raise ValueError("regions 'knot': the variation must vary every seed")
+        scn = variation.sample(scn, dict(spec, seeds=np.unique(scn.seed).tolist()),
+                               rng_seed=first)
+    return scn
+
+
 def scenarios_of(cfg: dict) -> scenario.Scenario:
     """The config's scenario batch (cell-major, :meth:`mjx_walk.scenario.Grid.scenarios`), with
     the model and sensing variations of its ``variation`` entry drawn in (if any).
@@ -43,6 +77,8 @@ def scenarios_of(cfg: dict) -> scenario.Scenario:
     halfway to its neighbouring knots (:func:`midpoint_speeds`) at every slope with the first N
     seeds: there the region's candidate knot is blended with its neighbour's base values, so the
     fitness asks for a policy that stays good between the grid points (issue 10)."""
+    if cfg.get("regions") == "knot":
+        return knot_scenarios(cfg)
     g = grid_of(cfg)
     n_mid = int(cfg.get("midpoints") or 0)
     if n_mid and cfg.get("regions", "none") == "speed":
@@ -81,8 +117,9 @@ def population_sharding(n_devices: int | None = None):
 
 def region_knots(cfg: dict) -> list[int]:
     """Speed-knot index of each region: ``regions: "speed"`` makes one region per grid speed
-    (each must be a knot of :data:`mjx_walk.params.SPEED_KNOTS`); ``"none"`` one region."""
-    if cfg.get("regions", "none") == "none":
+    (each must be a knot of :data:`mjx_walk.params.SPEED_KNOTS`); ``"none"`` (and ``"knot"``,
+    see :func:`knot_regions`) none."""
+    if cfg.get("regions", "none") != "speed":
         return []
     knots = np.asarray(P.SPEED_KNOTS)
     out = []
@@ -96,6 +133,38 @@ def region_knots(cfg: dict) -> list[int]:
     return out
 
 
+def knot_regions(cfg: dict) -> list[tuple[int, int]]:
+    """(speed knot, slope knot) of each region of ``regions: "knot"``, from ``knots``
+    (``[[speed m/s, slope deg], ...]`` on the knots of :mod:`mjx_walk.params`): region r
+    searches the numbers at its knot (:func:`mjx_walk.params.knot_indices`) on the grid cells
+    that knot moves. Two knots at one speed must not share a cell (their bests then combine
+    exactly, as the speed regions' do). Empty for the other region kinds."""
+    if cfg.get("regions", "none") != "knot":
+        return []
+    out = []
+    for item in cfg.get("knots") or []:
+        try:
+            v, s = (float(x) for x in item)
+            out.append((P.speed_index(v), P.slope_index(s)))
+        except (TypeError, ValueError):
+            raise ValueError(f"regions 'knot': {item!r} is not [speed, slope_deg] on the knots "
+                             f"{P.SPEED_KNOTS} x {P.SLOPE_KNOTS_DEG}") from None
+    if not out:
+        raise ValueError("regions 'knot' needs knots: [[speed, slope_deg], ...]")
+    cells = [(i, c) for i, j in out for c in P.knot_cells_deg(j)]
+    if len(set(cells)) != len(cells):
+        raise ValueError("regions 'knot': two knots at one speed share a grid cell")
+    return out
+
+
+def region_labels(cfg: dict) -> list[str]:
+    """One label per region for metrics columns: ``v<speed>`` (speed regions), ``k<speed>_<slope
+    deg>`` (knot regions); empty with one region."""
+    if cfg.get("regions") == "knot":
+        return [f"k{P.SPEED_KNOTS[i]:g}_{P.SLOPE_KNOTS_DEG[j]:+g}" for i, j in knot_regions(cfg)]
+    return [f"v{v:g}" for v in cfg["speeds"]] if region_knots(cfg) else []
+
+
 class Problem:
     """Maps normalised vectors z (R, P, D) to fitness (R, P) with one batched MJX call.
 
@@ -104,6 +173,8 @@ class Problem:
     parameter, every cell. ``regions: "speed"``: one region per grid speed, searching the
     parameters of that speed knot (:func:`mjx_walk.params.region_indices`) on that speed's
     slopes x seeds; on a grid speed only its knot acts, so the regions' bests combine exactly.
+    ``regions: "knot"``: one region per speed x slope knot (:func:`knot_regions`), searching
+    that knot's numbers on the cells it moves (:func:`knot_scenarios`).
     The search space is normalised: ``x = clip(x0 + z * scale, low, high)``.
     """
 
@@ -115,7 +186,11 @@ class Problem:
         self.x0 = np.clip(P.flatten(self.base, self.names), self.lo, self.hi)
         self.scale = P.flat_scale(self.names)
         knots = region_knots(cfg)
-        if knots:
+        if cfg.get("regions") == "knot":
+            self.idx = np.stack([P.knot_indices(i, j, self.names) for i, j in knot_regions(cfg)])
+            if self.idx.shape[1] == 0:
+                raise ValueError("regions 'knot': tune names no table or slope_sched entry")
+        elif knots:
             self.idx = np.stack([P.region_indices(k, self.names) for k in knots])
         else:
             self.idx = np.arange(self.x0.size)[None, :]
