@@ -67,7 +67,8 @@ VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
 LATENCY_POLICY = "checkpoints/latency_8ms.npz"
 # Committed counts of 1,000-run grids (MJX on a GPU, or the CPU runner) per policy and draw
 # seed, with each policy's sha256 (experiments/results/heldout_1000_2026-12-21/summarize.py)
-AT_SCALE = ROOT / "experiments" / "results" / "heldout_1000_2026-12-21" / "at_scale.json"
+AT_SCALE = (ROOT / "experiments" / "results" / "heldout_1000_2026-12-21" / "at_scale.json",
+            ROOT / "experiments" / "results" / "knot_gpu_2026-12-21" / "counts.json")
 HELD_OUT = "all, held-out draw (`--draw-seed 1`)"
 HELD_OUT_3 = "all, held-out draws, 3 per cell (`--draw-seed 1 --seeds 3`, 150 runs)"
 HELD_OUT_3B = "all, held-out draws, 3 per cell (`--draw-seed 2 --seeds 3`, 150 runs)"
@@ -256,34 +257,54 @@ def last_stage_line(policy: str) -> str:
 
 
 def at_scale_lines(policy: str) -> list[str]:
-    """The report's lines on :data:`AT_SCALE`: per policy file (``policy``, the latency
-    section's, first) and backend, accepted runs per draw seed and in all; counts of a policy
-    file whose content has changed since are marked with the sha256 they were made with."""
+    """The report's lines on :data:`AT_SCALE` (every file of it that exists): per policy and
+    backend, accepted runs per draw seed and in all, the section's ``policy`` first. A count is
+    filed under the committed file that now holds the content it was made with (sha256), and
+    under ``policy`` if that file's parameters are ``policy``'s; a content no file holds any
+    more is marked with its sha256."""
     import hashlib
 
-    if not AT_SCALE.exists():
+    from mjx_walk.policy_io import load_policy
+
+    entries = [e for f in AT_SCALE if f.exists() for e in json.loads(f.read_text())]
+    if not entries:
         return []
 
     def sha(path: str) -> str:
         f = ROOT / path
         return hashlib.sha256(f.read_bytes()).hexdigest() if f.exists() else ""
 
+    now = {h: p for p in sorted({e["policy"] for e in entries}) if (h := sha(p))}
+    mine = load_policy(ROOT / policy)[0]
+
+    def same(path: str) -> bool:
+        other = load_policy(ROOT / path)[0]
+        return other.keys() == mine.keys() and all(np.array_equal(other[k], mine[k])
+                                                   for k in mine)
+
     groups: dict[tuple, list] = {}
-    for e in json.loads(AT_SCALE.read_text()):
-        now = sha(e["policy"]) == e["sha256"]
-        key = (not (now and e["policy"] == policy), e["policy"], e["sha256"], now, e["backend"])
+    for e in entries:
+        pol = now.get(e["sha256"])
+        key = (not (pol is not None and same(pol)), pol or e["policy"], e["sha256"],
+               pol is not None, e["backend"])
         groups.setdefault(key, []).append(e)
     lines = []
-    for (other, pol, h, now, be), es in sorted(groups.items()):
+    for (other, pol, h, held, be), es in sorted(groups.items()):
         acc, n = sum(e["accepted"] for e in es), sum(e["runs"] for e in es)
-        draws = ", ".join(f"{e['accepted']}/{e['runs']} (draw {e['draw_seed']})" for e in es)
-        who = f"`{pol}`" + ("" if now else f" as of sha256 {h[:12]} (changed since)")
-        who += "" if other else " (this section's policy)"
+        draws = ", ".join(f"{e['accepted']}/{e['runs']} (draw {e['draw_seed']}"
+                          + (f", {e['seeds']}/cell" if e.get("seeds", 20) != 20 else "")
+                          + (", picked on it" if e.get("selected_on") else "") + ")"
+                          for e in es)
+        who = f"`{pol}`" + ("" if held else f" as of sha256 {h[:12]} (changed since)")
+        who += "" if other else " (this section's policy: the same parameters)"
         lines.append(f"- {who}, {'MJX on a GPU (H100, H200)' if be == 'mjx' else 'CPU runner'}: "
                      f"{draws}; **{acc}/{n} ({100 * acc / n:.1f} %)**")
     return ["At scale: `mjx-walk grid` under all four, walking start, 10 s, 20 runs per cell "
-            "(`--seeds 20`), 1,000 runs per draw seed (4 and up: draws nothing else used), from "
-            f"`{AT_SCALE.relative_to(ROOT)}`:", "", *lines, ""]
+            "unless noted (`--seeds 20`: 1,000 runs per draw seed; draws 4 and up: draws nothing "
+            "else used; 'picked on it': the draw that chose that policy, a selection's count), "
+            "from "
+            + ", ".join(f"`{f.relative_to(ROOT)}`" for f in AT_SCALE if f.exists()) + ":", "",
+            *lines, ""]
 
 
 def write_report(out: Path, data: dict) -> None:
@@ -372,8 +393,11 @@ def write_report(out: Path, data: dict) -> None:
                "deg on high-friction ones; the last ten picks adopted on a validation of their "
                "speed row, 10 draws per cell), then three speed rows (0.8, 1.2, 1.6 m/s) taken "
                "from variants graded on a GPU, 200 MJX runs per row "
-               "(`experiments/gpu_rows.sh`, `experiments/results/knot_es_2026-12-21c/`). "
-               "The robot's latency is a property "
+               "(`experiments/gpu_rows.sh`, `experiments/results/knot_es_2026-12-21c/`), then "
+               "12 knots retuned on the GPU by one CMA-ES per knot, 120 MJX runs per candidate "
+               "under all four (`mjx_walk.optim.es`, regions \"knot\", preset `latency_knots`; "
+               "`experiments/gpu_knots.sh`, `experiments/results/knot_gpu_2026-12-21/`), taken "
+               "by speed row on held-out grids. The robot's latency is a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
                *_success_table("condition", L["variations"])]
@@ -387,7 +411,9 @@ def write_report(out: Path, data: dict) -> None:
                "every run's friction to 0.55, the low end of the range: a third of the "
                "held-out runs have friction below 0.7 and half their misses are there "
                "(`experiments/results/touchdown_slip_2026-12-21/`: the swing foot lands "
-               "moving forward and skids).", "", *at_scale_lines(L["policy"])]
+               "moving forward and skids). The measure of the target is the at-scale one "
+               "below (thousands of runs on draws nothing chose): the rows above, 50-150 runs "
+               "each, move by a few runs between draws.", "", *at_scale_lines(L["policy"])]
     md += ["## What this does not measure", "",
            "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
            "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "

@@ -611,3 +611,31 @@ def test_gpu_graded_rows_walk_where_the_last_latency_policy_missed(runner):
     assert metrics.acceptance(r_new)
     assert r_new["mean_stance_knee_deg"] < 6.5 < 9.0 < r_old["mean_stance_knee_deg"], (
         r_new["mean_stance_knee_deg"], r_old["mean_stance_knee_deg"])
+
+
+def test_gpu_knot_es_walks_where_the_last_latency_policy_fell(runner):
+    """Issue 13, item 2: the knots retuned by the GPU knot ES (``regions: "knot"``, preset
+    ``latency_knots``; ``experiments/results/knot_gpu_2026-12-21/``) take the latency policy from
+    93.2 to 97.4 % of 2,000 held-out MJX runs on draw seeds 18-19. Four of the runs the policy
+    before (``base_latency_8ms.npz`` there) missed on draw 18, replayed in plain MuJoCo (8 ms,
+    noise 0.02): it falls at 0.2, 1.0 and 1.8 m/s -10 deg and walks 20 % fast at 0.2 m/s +10 deg;
+    the shipped one is accepted in all four, and its parameters are that folder's
+    ``policy_r3.npz``, the one graded."""
+    from mjx_walk import metrics
+
+    new = load_policy("checkpoints/latency_8ms.npz")[0]
+    graded = load_policy("experiments/results/knot_gpu_2026-12-21/policy_r3.npz")[0]
+    assert all(np.array_equal(new[k], graded[k]) for k in graded) and new.keys() == graded.keys()
+    old = load_policy("experiments/results/knot_gpu_2026-12-21/base_latency_8ms.npz")[0]
+    for v, s, m, f, seed in [(0.2, -10.0, 0.9342469984108009, 0.5579074425986814, 1),
+                             (1.0, -10.0, 0.9841925950436341, 0.5182709439430504, 3),
+                             (1.8, -10.0, 1.1251063271568622, 1.0091516847232374, 4),
+                             (0.2, 10.0, 0.8815473330172885, 0.8195846861994053, 6)]:
+        r = _latency_run(runner, new, v, s, m, f, seed)
+        assert metrics.acceptance(r), (v, s, {k: r[k] for k in ("fell", "mean_speed",
+                                                                "mean_stance_knee_deg")})
+        r0 = _latency_run(runner, old, v, s, m, f, seed)
+        if s < 0:
+            assert r0["fell"], (v, s)
+        else:
+            assert not r0["fell"] and r0["mean_speed"] > 1.1 * v, r0["mean_speed"]
