@@ -10,7 +10,7 @@
 # the selection draws, each speed row from the better, base and assembled on the held-out draws.
 # $OUT: run.tgz, metrics.csv, rows.tgz, rows.txt, machine.txt. SETS='knots=[[1.0,10]] seeds=8'
 # overrides preset keys (a first chunk only); NO_ENV=1 skips the wheel install (CPU check).
-set -u
+set -u -o pipefail
 budget=$1; sel=$2; held=$3; base=${4:-checkpoints/latency_8ms.npz}
 [ -n "${NO_ENV:-}" ] || . experiments/gpu_env.sh
 args=(--out runs/knots --time-budget "$budget" --resume --pack "$OUT/run.tgz"
@@ -18,10 +18,12 @@ args=(--out runs/knots --time-budget "$budget" --resume --pack "$OUT/run.tgz"
 if [ -f runs/knots.tgz ]; then args+=(--unpack runs/knots.tgz); else args+=(--base "$base"); fi
 for kv in ${SETS:-}; do args+=(--set "$kv"); done
 t0=$SECONDS
-python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -3
+python3 experiments/grid_campaign.py "${args[@]}" 2>&1 | grep -v -i warp | tail -3 \
+  || { echo "es chunk failed"; exit 1; }
 echo "es: $((SECONDS - t0)) s wall"
 cp runs/knots/metrics.csv "$OUT/"
+rm -f runs/knots/best.npz
 python3 -m mjx_walk.cli export --run runs/knots --out runs/knots/best.npz 2>&1 | grep -v -i warp \
-  | tail -1
+  | tail -1 || { echo "export failed"; exit 1; }
 NO_ENV=1 bash experiments/gpu_rows.sh "$sel" "$held" "$base" runs/knots/best.npz
 echo "all: $((SECONDS - t0)) s wall"

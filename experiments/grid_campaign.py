@@ -66,7 +66,7 @@ def main() -> None:
             cfg[k] = getattr(a, k)
     for kv in a.set:
         k, _, v = kv.partition("=")
-        if k not in cfg:
+        if k not in cfg and k not in es.KNOT_KEYS:
             raise SystemExit(f"--set: unknown config key {k!r}")
         cfg[k] = json.loads(v)
     cfg = es.validate(cfg)

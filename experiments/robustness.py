@@ -290,6 +290,7 @@ def at_scale_lines(policy: str) -> list[str]:
         groups.setdefault(key, []).append(e)
     lines = []
     for (other, pol, h, held, be), es in sorted(groups.items()):
+        es = sorted(es, key=lambda e: e["draw_seed"])
         acc, n = sum(e["accepted"] for e in es), sum(e["runs"] for e in es)
         draws = ", ".join(f"{e['accepted']}/{e['runs']} (draw {e['draw_seed']}"
                           + (f", {e['seeds']}/cell" if e.get("seeds", 20) != 20 else "")
@@ -396,8 +397,9 @@ def write_report(out: Path, data: dict) -> None:
                "(`experiments/gpu_rows.sh`, `experiments/results/knot_es_2026-12-21c/`), then "
                "12 knots retuned on the GPU by one CMA-ES per knot, 120 MJX runs per candidate "
                "under all four (`mjx_walk.optim.es`, regions \"knot\", preset `latency_knots`; "
-               "`experiments/gpu_knots.sh`, `experiments/results/knot_gpu_2026-12-21/`), taken "
-               "by speed row on held-out grids. The robot's latency is a property "
+               "`experiments/gpu_knots.sh`, `experiments/results/knot_gpu_2026-12-21/`), chosen "
+               "by speed row on selection grids and graded on others. The robot's latency is "
+               "a property "
                "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
                *_success_table("condition", L["variations"])]

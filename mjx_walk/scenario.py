@@ -110,17 +110,17 @@ class Grid:
     push_duration: float = 0.2
     start: tuple[str, ...] = ("walking",)  # one initial state per seed, cycled
 
+    def run(self, speed: float, slope_deg: float, k: int, seed: int | None = None) -> Scenario:
+        """Run ``k`` of a cell: the k-th push and start (cycled), start seed ``seed`` (k)."""
+        f = self.push_force[k % len(self.push_force)]
+        push = (f, self.push_duration, self.push_start + 0.37 * k) if f else None
+        return make(speed, slope_deg, push, self.start[k % len(self.start)],
+                    seed=k if seed is None else seed)
+
     def scenarios(self) -> Scenario:
         """All cells x seeds as one batch, cell-major (cell index = i // seeds)."""
-        out = []
-        for v in self.speeds:
-            for s in self.slopes_deg:
-                for k in range(self.seeds):
-                    f = self.push_force[k % len(self.push_force)]
-                    push = (f, self.push_duration, self.push_start + 0.37 * k) if f else None
-                    start = self.start[k % len(self.start)]
-                    out.append(make(v, s, push, start, seed=k))
-        return stack(out)
+        return stack([self.run(v, s, k) for v in self.speeds for s in self.slopes_deg
+                      for k in range(self.seeds)])
 
     @property
     def n_cells(self) -> int:

@@ -218,8 +218,8 @@ def test_knot_regions_tune_their_own_knot_and_combine_exactly(tmp_path, default_
                     base=default_params)
     p = r["params"]
     for k in P.TUNABLE:
-        moved = np.argwhere(~np.isclose(np.asarray(p[k]), default_params[k], rtol=1e-6))
-        assert {tuple(m[:2]) for m in moved} <= {(1, 0), (1, 2)}, k
+        moved = ~np.isclose(np.asarray(p[k]), default_params[k], rtol=1e-6)
+        assert not (moved & ~(P.knot_mask(k, 1, 0) | P.knot_mask(k, 1, 2))).any(), k
     assert any(not np.allclose(p[k][1, j], default_params[k][1, j]) for k in ("torso", "st_knee")
                for j in (0, 2))
     again = es.Problem(cfg, p)

@@ -618,9 +618,10 @@ def test_gpu_knot_es_walks_where_the_last_latency_policy_fell(runner):
     ``latency_knots``; ``experiments/results/knot_gpu_2026-12-21/``) take the latency policy from
     93.2 to 97.4 % of 2,000 held-out MJX runs on draw seeds 18-19. Four of the runs the policy
     before (``base_latency_8ms.npz`` there) missed on draw 18, replayed in plain MuJoCo (8 ms,
-    noise 0.02): it falls at 0.2, 1.0 and 1.8 m/s -10 deg and walks 20 % fast at 0.2 m/s +10 deg;
-    the shipped one is accepted in all four, and its parameters are that folder's
-    ``policy_r3.npz``, the one graded."""
+    noise 0.02): it falls at 0.2, 1.0 and 1.8 m/s -10 deg and, at 0.2 m/s +10 deg, walks 20 %
+    fast (in MJX that run fell: the backends part ways on a marginal run); the shipped one is
+    accepted in all four, and its parameters are that folder's ``policy_r3.npz``, the one
+    graded."""
     from mjx_walk import metrics
 
     new = load_policy("checkpoints/latency_8ms.npz")[0]

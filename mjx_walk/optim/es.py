@@ -40,6 +40,7 @@ from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc
 )
 
 STRATEGIES = ("CMA_ES", "Open_ES", "SNES")
+KNOT_KEYS = ("knots", "first_seed")  # config keys of regions "knot", optional on any preset
 
 PRESETS: dict[str, dict] = {
     # The paper's grid on the GPU: 10 speeds x 5 slopes x 2 seeds (one pushed), 10 s episodes.
@@ -126,7 +127,7 @@ def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
     if not isinstance(over, dict):
         raise ValueError("a config file must hold a JSON object")
     cfg = copy.deepcopy(PRESETS[over.pop("base", "grid")])
-    unknown = set(over) - set(cfg)
+    unknown = set(over) - set(cfg) - set(KNOT_KEYS)
     if unknown:
         raise ValueError(f"unknown config keys {sorted(unknown)}")
     cfg.update(over)
@@ -365,7 +366,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     def policy_params_fn(g, params, fit):
         meta = {"optimiser": f"evosax {cfg['strategy']}", "seed": seed, "generation": g,
                 "fitness": fit, "regions": cfg["regions"],
-                "grid": {k: cfg[k] for k in ("speeds", "slopes_deg")}}
+                "grid": ({"knots": cfg["knots"]} if cfg["regions"] == "knot"
+                         else {k: cfg[k] for k in ("speeds", "slopes_deg")})}
         policy_io.save_policy(out / "policy.npz", params, meta)
 
     def checkpoint_fn(g, ck):  # asynchronous: the next save (or close) waits for this one

@@ -46,19 +46,10 @@ def knot_scenarios(cfg: dict) -> scenario.Scenario:
     ``variation`` entry, its own draw of it (from ``first_seed``: another ``first_seed``,
     other draws)."""
     n, first = int(cfg["seeds"]), int(cfg.get("first_seed", 0))
-    starts = np.atleast_1d(cfg["start"]).tolist()
-    forces = list(cfg["push_force"])
-    out = []
-    for i, j in knot_regions(cfg):
-        cells = P.knot_cells_deg(j)
-        for c in range(KNOT_CELLS):
-            for k in range(n):
-                f = forces[k % len(forces)]
-                push = (f, float(cfg["push_duration"]), float(cfg["push_start"]) + 0.37 * k)
-                out.append(scenario.make(P.SPEED_KNOTS[i], cells[c % len(cells)],
-                                         push if f else None, starts[k % len(starts)],
-                                         seed=first + c * n + k))
-    scn = scenario.stack(out)
+    g = grid_of(cfg)
+    cells = [(P.SPEED_KNOTS[i], P.knot_cells_deg(j)) for i, j in knot_regions(cfg)]
+    scn = scenario.stack([g.run(v, sl[c % len(sl)], k, seed=first + c * n + k)
+                          for v, sl in cells for c in range(KNOT_CELLS) for k in range(n)])
     spec = cfg.get("variation")
     if spec:
         spec = variation.validate_sample_spec(spec, n)
