@@ -55,11 +55,15 @@ def entry(grid: Path, policy: Path, tag: str) -> dict:
 
 def summary(entries: list[dict]) -> str:
     by = collections.defaultdict(dict)
-    for e in entries:
-        by[(e["backend"], e["policy"])][(e["draw_seed"], e["seeds"])] = e
+    for e in entries:  # a policy's second grid of one draw (a rerun) gets a column of its own
+        mine = by[(e["backend"], e["policy"])]
+        k = next(k for k in ((e["draw_seed"], e["seeds"], n) for n in range(len(entries) + 1))
+                 if k not in mine)
+        mine[k] = e
     draws = sorted({k for v in by.values() for k in v})
-    lines = ["| backend | policy | " + " | ".join(f"draw {d} ({s}/cell)" for d, s in draws)
-             + " | all |", "|---" * (3 + len(draws)) + "|"]
+    heads = [f"draw {d} ({s}/cell)" + (f" rerun {n}" if n else "") for d, s, n in draws]
+    lines = ["| backend | policy | " + " | ".join(heads) + " | all |",
+             "|---" * (3 + len(draws)) + "|"]
     for (be, pol), es in sorted(by.items()):
         acc, n = sum(e["accepted"] for e in es.values()), sum(e["runs"] for e in es.values())
         lines.append(f"| {be} | {pol} | " + " | ".join(
