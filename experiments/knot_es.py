@@ -53,9 +53,6 @@ def knot_slots(speed: float, slope_deg: float) -> list[tuple[str, tuple]]:
             for ix in np.argwhere(P.knot_mask(k, i, j))]
 
 
-cells_of = P.knot_cells_deg  # the grid slopes (deg) that knot j moves
-
-
 def _job(args):
     from mjx_walk import cpu
 
@@ -169,7 +166,7 @@ def main() -> None:
     t0 = time.perf_counter()
     with get_context("spawn").Pool(a.workers, initializer=_init) as pool:
         for i, j in knots:
-            speed, slopes = P.SPEED_KNOTS[i], cells_of(j)
+            speed, slopes = P.SPEED_KNOTS[i], P.knot_cells_deg(j)
             where = knot_slots(speed, P.SLOPE_KNOTS_DEG[j])
             dim = len(where)
             es = CMA_ES(population_size=a.popsize, solution=jnp.zeros(dim))

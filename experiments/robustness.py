@@ -277,6 +277,7 @@ def at_scale_lines(policy: str) -> list[str]:
     now = {h: p for p in sorted({e["policy"] for e in entries}) if (h := sha(p))}
     mine = load_policy(ROOT / policy)[0]
 
+    @functools.cache  # one load per policy file, not per count
     def same(path: str) -> bool:
         other = load_policy(ROOT / path)[0]
         return other.keys() == mine.keys() and all(np.array_equal(other[k], mine[k])
