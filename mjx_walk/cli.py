@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_walk.evaluate import DRAW_SEED  # grid: the seed of the per-run LO:HI draws
+
 DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "checkpoints" / "default.npz"
-DRAW_SEED = 20261214  # grid: the seed of the per-run LO:HI variation draws
 
 
 class UsageError(Exception):
@@ -88,9 +89,10 @@ def _variation_args(a, *, ranges: bool = False) -> dict:
     return specs
 
 
-def _variation_draw(specs: dict, rng) -> dict:
-    """One run's variation values: the value, or a uniform draw from LO:HI."""
-    return {k: (lo if lo == hi else float(rng.uniform(lo, hi))) for k, (lo, hi) in specs.items()}
+def _variation_values(a) -> dict:
+    """The single-valued variation flags (replay, basin) as keyword arguments of
+    :func:`mjx_walk.scenario.make`."""
+    return {k: lo for k, (lo, _) in _variation_args(a).items()}
 
 
 def _terrain_arg(a):
@@ -123,7 +125,7 @@ def _scenario_args(a):
     _finite("duration", a.duration, 0.01, 3600.0)
     if a.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {a.seed}")
-    var = _variation_draw(_variation_args(a), None)
+    var = _variation_values(a)
     return scenario.make(a.speed, a.slope, _push(a.push), a.start, a.seed, **var)
 
 
@@ -337,25 +339,8 @@ def cmd_demo(a) -> int:
 
 
 # ---- grid ----------------------------------------------------------------------------------------
-def _grid_cell_cpu(job):
-    from mjx_walk import cpu
-
-    params, scn, duration, policy = job[:4]
-    ter = job[4] if len(job) > 4 else None
-    mlp = job[5] if len(job) > 5 else None
-    runner = cpu.Runner(terrain=ter)
-    if mlp is None:
-        r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
-    else:  # the file's MLP residual on top of its descriptive policy, as replay runs it
-        from mjx_walk.residual import MLP, CpuAgent
-
-        r, _ = cpu.replay_json(runner, CpuAgent(params, MLP(mlp)), scn, duration,
-                               policy=policy, controller="descriptive+mlp")
-    return r
-
-
 def cmd_grid(a) -> int:
-    from mjx_walk import scenario
+    from mjx_walk import evaluate, scenario
 
     try:
         speeds = scenario.parse_range(a.speeds)
@@ -384,54 +369,28 @@ def cmd_grid(a) -> int:
         raise UsageError("a descriptive+mlp policy runs without model/sensing variations")
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
-    combos = [(float(v), float(s), st, k) for v in speeds for s in slopes for st in starts
-              for k in range(a.seeds)]
     # Ranged variations: one uniform draw per run, reproducible from the run's index and the
     # draw seed (another --draw-seed: another draw of every run, e.g. a held-out one).
-    rng = np.random.default_rng(a.draw_seed)
-    cells = [scenario.make(v, s, push, st, k, **_variation_draw(var, rng))
-             for v, s, st, k in combos]
+    sweep = evaluate.Sweep(speeds=tuple(speeds), slopes_deg=tuple(slopes), starts=starts,
+                           seeds=a.seeds, push=push, variation=var, draw_seed=a.draw_seed,
+                           duration=a.duration, terrain=ter)
     t0 = time.perf_counter()
-    if a.backend == "mjx":
-        from mjx_walk import metrics, rollout, terrain
-
-        batch = scenario.stack(cells)
-        res = rollout.evaluate({k: v[None] for k, v in params.items()}, batch, a.duration,
-                               vary=_varies(cells), terrain=ter)
-        wall = time.perf_counter() - t0
-        results = []
-        for i, c in enumerate(cells):
-            summ = {k: np.asarray(v)[0, i] for k, v in res.items()}
-            results.append(metrics.to_json(summ, None, c, duration=a.duration, backend="mjx",
-                                           controller="descriptive", policy=str(a.policy),
-                                           wall_s=wall, lists=False))
-            results[-1].update(terrain.record(ter))  # as cpu.replay_json
-    else:
-        from multiprocessing import get_context
-
-        jobs = [(params, c, a.duration, str(a.policy), ter, mlp) for c in cells]
-        with get_context("spawn").Pool(a.workers or os.cpu_count()) as pool:
-            results = pool.map(_grid_cell_cpu, jobs)
-        for r in results:
-            for k in ("touchdown_times_s", "footholds_x", "step_speeds"):
-                r.pop(k, None)
+    results = evaluate.run(params, sweep, backend=a.backend, policy=str(a.policy),
+                           workers=a.workers or None, mlp=mlp)
     wall = time.perf_counter() - t0
-    from mjx_walk.metrics import SPEED_TOL, acceptance
 
     print(f"{'speed':>6} {'slope':>6} {'start':>7} {'seed':>4} {'fell':>5} {'mean_v':>7} "
           f"{'err%':>6} {'steps':>5} {'to_spd':>6} {'knee':>5} {'cad':>5} {'CoT':>5} {'ok':>3}")
-    ok = within = 0
     for r in results:
         err = 100 * r["speed_error"]
-        within += (not r["fell"]) and r["speed_error"] <= SPEED_TOL
-        r["accepted"] = acceptance(r)
-        ok += r["accepted"]
         print(f"{r['speed_cmd']:6.2f} {r['slope_deg']:6.1f} {r['start']:>7} {r['seed']:4d} "
               f"{str(r['fell']):>5} {r['mean_speed']:7.3f} {err:6.1f} {r['steps']:5d} "
               f"{str(r['steps_to_speed']):>6} {r['mean_stance_knee_deg']:5.1f} "
               f"{r['cadence_steps_per_s']:5.2f} {r['cost_of_transport']:5.2f} "
               f"{'yes' if r['accepted'] else 'no':>3}")
-    print(f"{within}/{len(results)} runs walk within 10 % of the command; {ok}/{len(results)} "
+    n = evaluate.summarize(results)
+    print(f"{n['within_speed']}/{n['runs']} runs walk within 10 % of the command; "
+          f"{n['accepted']}/{n['runs']} "
           f"also meet knee <= 10 deg and cadence <= 2.5 steps/s ({a.backend}, {wall:.1f} s wall)")
     from mjx_walk.policy_io import atomic_write_text
 
@@ -471,7 +430,7 @@ def cmd_basin(a) -> int:
     for ph in phases:
         if not 0.0 <= float(ph) < 1.0:
             raise UsageError(f"--phases must lie in [0, 1), got {float(ph)}")
-    var = _variation_draw(_variation_args(a), None)
+    var = _variation_values(a)
     params, meta, kind = _load(a.policy)
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     spec = basin.BasinSpec(speed=a.speed, slope_deg=a.slope, impulses=tuple(float(j) for j in imps),
@@ -545,6 +504,44 @@ def cmd_train_es(a) -> int:
     r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
                     time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps)
     print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
+    return 0
+
+
+def _robot_arg(path: str | None) -> dict:
+    """``--robot ROBOT.json`` -> its RobotSpec overrides, checked (one line on bad input)."""
+    if path is None:
+        return {}
+    from mjx_walk import model
+
+    try:
+        over = json.loads(Path(path).read_text())
+        model.spec_from_overrides(over)
+    except (OSError, json.JSONDecodeError) as e:
+        raise UsageError(f"--robot {path!r}: not a readable JSON file ({e})") from None
+    except ValueError as e:
+        raise UsageError(f"--robot {path!r}: {e}") from None
+    return over
+
+
+def cmd_tune(a) -> int:
+    from mjx_walk.optim import tune
+
+    try:
+        cfg = tune.resolve_config(a.config, quick=a.quick)
+    except ValueError as e:
+        raise UsageError(f"--config: {e}") from None
+    robot = _robot_arg(a.robot)
+    if a.time_budget is not None:
+        _finite("time-budget", a.time_budget, 1.0, 1e7)
+    base = None if a.base == "defaults" else _load(a.base)[0]
+    try:
+        r = tune.tune(a.out, config=cfg, robot=robot, base=base, base_name=a.base,
+                      seed=a.seed, time_budget_s=a.time_budget, resume=a.resume)
+    except ValueError as e:  # --resume into another run's folder
+        raise UsageError(str(e)) from None
+    print(json.dumps({"finished": r["finished"], "policy": r["policy"],
+                      "stages": [{k: s[k] for k in ("stage", "wall_s", "score_before",
+                                                    "score_after")} for s in r["stages"]]}))
     return 0
 
 
@@ -768,6 +765,19 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--time-budget", type=float, default=None,
                            help="stop after this many seconds (resume later)")
         p.set_defaults(fn=fn)
+
+    p = sub.add_parser("tune", help="the whole chain from a base policy to a grid policy")
+    p.add_argument("--out", required=True)
+    p.add_argument("--config", default=None, help="preset name (paper, quick) or JSON file")
+    p.add_argument("--robot", default=None, help="ROBOT.json: RobotSpec field overrides")
+    p.add_argument("--base", default="defaults",
+                   help="policy .npz to start from, or 'defaults' (the hand-set parameters)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--time-budget", type=float, default=None,
+                   help="stop after this many seconds (between chunks; --resume later)")
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--quick", action="store_true", help="the tiny CPU config")
+    p.set_defaults(fn=cmd_tune)
 
     p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")
     p.add_argument("--policy", default=str(DEFAULT_POLICY),
