@@ -159,11 +159,15 @@ def run_cells(params_P: dict, cells: Sequence[scenario.Scenario], duration: floa
     :class:`mjx_walk.rollout.Sim` and batch rollout to reuse (else cached per duration)."""
     from mjx_walk import rollout
 
+    cells = list(cells)
     vary = any(not V.is_nominal(c) for c in cells)
     if sim is not None and fn is None:
         fn = batch_fn(sim, duration, vary)
+    # Batches padded to a multiple of PAD (repeats of the first run, dropped after): sweeps of
+    # nearby sizes share one compiled program.
+    padded = cells + cells[:1] * (-len(cells) % PAD)
     t0 = time.perf_counter()
-    res = rollout.evaluate(params_P, scenario.stack(list(cells)), duration, sim=sim, fn=fn,
+    res = rollout.evaluate(params_P, scenario.stack(padded), duration, sim=sim, fn=fn,
                            vary=vary, terrain=terrain)
     wall = time.perf_counter() - t0
     n_pop = int(np.asarray(next(iter(res.values()))).shape[0])
@@ -175,6 +179,7 @@ def run_cells(params_P: dict, cells: Sequence[scenario.Scenario], duration: floa
 
 
 _FNS: dict = {}
+PAD = 16  # MJX batches are padded to a multiple of this many runs
 
 
 def batch_fn(sim, duration: float, vary: bool, *, regions: bool = False) -> Callable:

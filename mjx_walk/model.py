@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +203,32 @@ def load_model(spec: RobotSpec | None = None):
 def model_hash(spec: RobotSpec = RobotSpec()) -> str:
     """Short content hash of the generated MJCF (recorded in policy files)."""
     return hashlib.sha256(build_mjcf(spec).encode()).hexdigest()[:16]
+
+
+def spec_from_overrides(over: dict) -> RobotSpec:
+    """A :class:`RobotSpec` with the field overrides of a robot file (``{"total_mass": 36.0}``):
+    ValueError with one line for an unknown field, a non-number or a non-finite/non-positive
+    value (``--robot ROBOT.json``, interface.md)."""
+    if not isinstance(over, dict):
+        raise ValueError("a robot file must hold a JSON object of RobotSpec fields")
+    fields = {f.name: f for f in dataclasses.fields(RobotSpec)}
+    unknown = sorted(set(over) - set(fields))
+    if unknown:
+        raise ValueError(f"robot: unknown fields {unknown}")
+    kw = {}
+    for k, v in over.items():
+        base = getattr(RobotSpec(), k)
+        vals = v if isinstance(base, tuple) else [v]
+        if isinstance(base, tuple) and (not isinstance(v, list) or len(v) != len(base)):
+            raise ValueError(f"robot: {k} must be a list of {len(base)} numbers")
+        if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in vals):
+            raise ValueError(f"robot: {k} must be a number, got {v!r}")
+        if not all(math.isfinite(x) for x in vals):
+            raise ValueError(f"robot: {k} must be finite, got {v!r}")
+        if not isinstance(base, tuple) and base > 0 and v <= 0:
+            raise ValueError(f"robot: {k} must be > 0, got {v!r}")
+        kw[k] = tuple(float(x) for x in v) if isinstance(base, tuple) else type(base)(v)
+    return dataclasses.replace(RobotSpec(), **kw)
 
 
 BODY_GEOMS = ("trunk", "head", "thigh_l", "shank_l", "thigh_r", "shank_r")

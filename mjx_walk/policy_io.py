@@ -102,15 +102,16 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = None,
                 controller: str = "descriptive",
-                extra: dict[str, np.ndarray] | None = None) -> None:
+                extra: dict[str, np.ndarray] | None = None, spec=None) -> None:
     """Validate and write a policy file atomically. ``extra``: a neural policy's arrays (names
-    starting with :data:`NEURAL_PREFIX`), stored as they are."""
+    starting with :data:`NEURAL_PREFIX`), stored as they are; ``spec``: the
+    :class:`mjx_walk.model.RobotSpec` it was made for (its model hash is recorded; None: the
+    shipped robot)."""
     errs = P.check(params)
     if errs:
         raise PolicyError("; ".join(errs))
-    from mjx_walk.model import model_hash
 
-    m = {"model_hash": model_hash(), "controller_version": CONTROLLER_VERSION,
+    m = {"model_hash": _hash(spec), "controller_version": CONTROLLER_VERSION,
          "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
     m.update({k: v for k, v in (meta or {}).items()
               if k not in ("model_hash", "controller_version", "converted_from")})
@@ -125,8 +126,15 @@ def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = No
     atomic_write_bytes(path, buf.getvalue())
 
 
-def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
-    """Load and validate a policy file: (params, meta, controller). Raises :class:`PolicyError`."""
+def _hash(spec) -> str:
+    from mjx_walk.model import model_hash
+
+    return model_hash() if spec is None else model_hash(spec)
+
+
+def load_policy(path: str | Path, spec=None) -> tuple[dict[str, np.ndarray], dict, str]:
+    """Load and validate a policy file: (params, meta, controller); ``spec``: the robot it must
+    have been made for (None: the shipped one). Raises :class:`PolicyError`."""
     path = Path(path)
     if not path.exists():
         raise PolicyError(f"policy file {str(path)!r} does not exist")
@@ -148,14 +156,13 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict, str]:
         meta = json.loads(str(data.pop("meta_json")))
     except json.JSONDecodeError as e:
         raise PolicyError(f"policy file {str(path)!r}: meta_json is not JSON ({e})") from None
-    from mjx_walk.model import model_hash
-
     ver = meta.get("controller_version", 1)
     mh = meta.get("model_hash")
-    if ver not in RUNNABLE_VERSIONS or (mh is not None and mh != model_hash()):
+    if ver not in RUNNABLE_VERSIONS or (mh is not None and mh != _hash(spec)):
         raise PolicyError(
             f"policy file {str(path)!r} was made for controller_version {ver} on model "
-            f"{mh}; this code runs controller_version {RUNNABLE_VERSIONS} on model {model_hash()}")
+            f"{mh}; this code runs controller_version {RUNNABLE_VERSIONS} on model "
+            f"{_hash(spec)}")
     if ver == 1 and controller == "descriptive":
         old = P.legacy_shapes()
         bad = [k for k in data if k in old and np.shape(data[k]) != old[k]]

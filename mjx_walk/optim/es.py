@@ -305,7 +305,7 @@ def train(
 def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resume: bool = False,
              progress: bool = True, base: dict | None = None,
              time_budget_s: float | None = None, refine_steps: int = 0,
-             refine_lr: float = 0.02) -> dict:
+             refine_lr: float = 0.02, sim=None, desc: str = "train-es") -> dict:
     """:func:`train` with a run folder: ``config.json`` (first), ``base.npz`` (the starting
     policy), orbax checkpoints every generation (asynchronous), ``metrics.csv``, ``policy.npz``
     (best so far, atomic), a tqdm bar. Returns ``{"fitness_best", "generations", "env_steps",
@@ -318,6 +318,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
         shipped policy).
       time_budget_s: stop cleanly (after a checkpoint) once this much wall time has passed in
         this call; ``--resume`` continues exactly where it stopped.
+      sim: the :class:`mjx_walk.rollout.Sim` to simulate (default: the shipped robot).
+      desc: the progress bar's label.
       refine_steps: after the last generation of a one-region run, this many forward-mode
         gradient (Adam) steps from the best candidate (:func:`mjx_walk.optim.grad.refine`);
         ``refine.json`` reports whether it helped, and ``policy.npz`` takes the refined point
@@ -328,11 +330,13 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
     cfg = validate(copy.deepcopy(config or PRESETS["grid"]))
     out = run_folder.write_config(out, cfg, seed, resume)
 
+    spec = None if sim is None else sim.spec  # the robot: its model hash goes in the files
     if resume and base is None and (out / "base.npz").exists():
-        base = policy_io.load_policy(out / "base.npz")[0]  # continue from the run's own start
-    prob = Problem(cfg, base)
+        base = policy_io.load_policy(out / "base.npz", spec)[0]  # the run's own start
+    prob = Problem(cfg, base, sim)
     if not (out / "base.npz").exists():  # the starting policy: export rebuilds the run from it
-        policy_io.save_policy(out / "base.npz", prob.base, {"role": "train-es starting point"})
+        policy_io.save_policy(out / "base.npz", prob.base, {"role": "train-es starting point"},
+                              spec=spec)
     mngr = ocp.CheckpointManager(out / "checkpoints",
                                  options=ocp.CheckpointManagerOptions(max_to_keep=3))
     rows: list[dict] = []
@@ -354,7 +358,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
         from tqdm import tqdm
 
         pbar = tqdm(total=int(cfg["generations"]), initial=start[0] if start else 0,
-                    desc="train-es", unit="gen")
+                    desc=desc, unit="gen")
 
     def progress_fn(row):
         rows.append(row)
@@ -368,7 +372,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
                 "fitness": fit, "regions": cfg["regions"],
                 "grid": ({"knots": cfg["knots"]} if cfg["regions"] == "knot"
                          else {k: cfg[k] for k in ("speeds", "slopes_deg")})}
-        policy_io.save_policy(out / "policy.npz", params, meta)
+        policy_io.save_policy(out / "policy.npz", params, meta, spec=spec)
 
     def checkpoint_fn(g, ck):  # asynchronous: the next save (or close) waits for this one
         mngr.save(g, args=ocp.args.StandardSave(ck.as_dict()))
@@ -395,7 +399,7 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
             params = prob.params_from_vector(prob.full_vector(ref["z"][None]))
             policy_io.save_policy(out / "policy.npz", params,
                                   {"optimiser": f"evosax {cfg['strategy']} + forward-mode Adam",
-                                   "seed": seed, "fitness": best_mean})
+                                   "seed": seed, "fitness": best_mean}, spec=spec)
     env_steps = int(float(rows[-1]["env_steps"])) if rows else 0
     return {"fitness_best": best_mean, "generations": len(rows), "env_steps": env_steps,
             "wall_s": res["wall_s"], "params": params, "rows": rows}
