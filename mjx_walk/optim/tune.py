@@ -487,11 +487,16 @@ def tune(out: str | Path, *, config: dict | None = None, robot: dict | None = No
         if not res.finished:
             return {"finished": False, "stages": records, "policy": None}
         score_before, score_after = ctx.score(params, res.params)
+        # A stage's own fitness is not the grid's acceptance: a result that accepts fewer runs
+        # of the score sweep than its start is not taken (the chain goes on from the start).
+        adopted = score_after["accepted"] >= score_before["accepted"]
+        if not adopted:
+            res.params, ctx.misses = params, score_before["misses"]
         wall = time.perf_counter() - t0
         rec = {"stage": st["name"], "kind": st["kind"], "device": _device(),
                "env_steps": res.env_steps, "wall_s": round(wall, 2),
                "score_before": _brief(score_before), "score_after": _brief(score_after),
-               **res.info}
+               "adopted": adopted, **res.info}
         policy_io.save_policy(folder / "policy.npz", res.params,
                               {"optimiser": f"mjx-walk tune stage {st['name']}", "seed": seed},
                               spec=spec)
