@@ -1,6 +1,7 @@
-# Sourced by the experiments/gpu_*.sh scripts on the GPU machine (from the repo root): installs
-# the carried wheels (.whl, see ../shared/tools/device-wheels.sh) into .site, puts the checkout
-# on PYTHONPATH, and writes the card, core count and versions to $OUT/machine.txt.
+# Sourced by the experiments/gpu_*.sh scripts on a GPU machine without package access (from the
+# repo root): installs the carried wheels (.whl/: the dependencies of pyproject.toml built for
+# that machine) into .site, puts the checkout on PYTHONPATH, and writes the card, core count and
+# versions to $OUT/machine.txt.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
   --target .site .whl/*.whl && export PYTHONPATH=$PWD/.site:$PWD || exit 1
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache

@@ -2,16 +2,18 @@
 ``mjx-walk grid`` JSONs (the full JSONs, about 0.45 MB per 1,000 runs, stay off the repository:
 the device machine's copy of the working tree is limited to 64 MiB).
 
-    python experiments/grid_counts.py OUT.json --policy POLICY.npz [--tag TEXT] GRID.json [...]
+    python experiments/grid_counts.py OUT.json --policy POLICY.npz [--tag TEXT] [--machine TEXT]
+        [--selected] GRID.json [...]
     python experiments/grid_counts.py OUT.json --summary
 
 The first form adds one entry per grid file to OUT.json (replacing an entry of the same tag and
-file name): ``tag``, ``file``, ``policy`` (the committed file the runs used, with its sha256),
-``backend``, ``draw_seed`` (from the ``_drawD`` in the file name), ``seeds`` (runs per cell),
-``runs``, ``accepted``, ``cells`` (``[speed, slope_deg, runs, accepted, falls, misses with
-friction < 0.7]`` per cell), ``misses`` (the missed runs' scenario, variation and metrics)
-and ``selected_on`` (``--selected``: the grids the policy was picked on, so that its count
-there is a selection's, not a measure).
+file name): ``tag``, ``file``, ``policy`` (the committed file the runs used, with its sha256 and
+``params_sha256``, the digest of its parameters that ``experiments/robustness.py`` matches),
+``machine`` (``--machine``), ``backend``, ``draw_seed`` (from the ``_drawD`` in the file
+name), ``seeds`` (runs per cell), ``runs``, ``accepted``, ``cells`` (``[speed, slope_deg, runs,
+accepted, falls, misses with friction < 0.7]`` per cell), ``misses`` (the missed runs'
+scenario, variation and metrics) and ``selected_on`` (``--selected``: the grids the policy was
+picked on, so that its count there is a selection's, not a measure).
 ``--summary`` prints accepted runs per policy and draw, then each policy's misses per cell.
 """
 
@@ -23,7 +25,9 @@ import re
 import sys
 from pathlib import Path
 
-from mjx_walk.policy_io import atomic_write_text
+import numpy as np
+
+from mjx_walk.policy_io import atomic_write_text, load_policy
 
 ROOT = Path(__file__).resolve().parent.parent
 MISS_KEYS = ("speed_cmd", "slope_deg", "seed", "mass_scale", "friction", "delay_ms", "obs_noise",
@@ -31,7 +35,19 @@ MISS_KEYS = ("speed_cmd", "slope_deg", "seed", "mass_scale", "friction", "delay_
 LOW_FRICTION = 0.7
 
 
-def entry(grid: Path, policy: Path, tag: str) -> dict:
+def params_sha256(path: Path) -> str:
+    """sha256 of a policy file's parameters (names, shapes, values as float64), not of its bytes:
+    a file re-saved with other metadata keeps it. The same digest as ``robustness.py``'s."""
+    params = load_policy(path)[0]
+    h = hashlib.sha256()
+    for k in sorted(params):
+        a = np.ascontiguousarray(params[k], dtype=np.float64)
+        h.update(f"{k}{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def entry(grid: Path, policy: Path, tag: str, machine: str = "") -> dict:
     runs = json.loads(grid.read_text())
     m = re.search(r"_draw(\d+)", grid.name)
     cells: dict[tuple, list[int]] = {}
@@ -46,6 +62,7 @@ def entry(grid: Path, policy: Path, tag: str) -> dict:
     rel = policy.resolve().relative_to(ROOT)
     return {"tag": tag, "file": grid.name, "policy": str(rel),
             "sha256": hashlib.sha256(policy.read_bytes()).hexdigest(),
+            "params_sha256": params_sha256(policy), "machine": machine,
             "backend": runs[0]["backend"], "draw_seed": int(m[1]) if m else None,
             "seeds": seeds.pop() if len(seeds) == 1 else None, "runs": len(runs),
             "accepted": sum(bool(r["accepted"]) for r in runs),
@@ -95,6 +112,7 @@ def main() -> int:
     ap.add_argument("grids", nargs="*")
     ap.add_argument("--policy", default=None, help="the committed policy file the grids ran")
     ap.add_argument("--tag", default="", help="what the grids were for (e.g. 'held-out r2')")
+    ap.add_argument("--machine", default="", help="where they ran (e.g. 'NVIDIA H200')")
     ap.add_argument("--selected", action="store_true",
                     help="the grids are the ones the policy was picked on (its count is biased)")
     ap.add_argument("--summary", action="store_true")
@@ -104,7 +122,7 @@ def main() -> int:
     if a.grids:
         if a.policy is None:
             ap.error("--policy is needed with grid files")
-        new = [dict(entry(Path(g), Path(a.policy), a.tag), selected_on=a.selected)
+        new = [dict(entry(Path(g), Path(a.policy), a.tag, a.machine), selected_on=a.selected)
                for g in a.grids]
         names = {(e["tag"], e["file"]) for e in new}
         entries = [e for e in entries if (e["tag"], e["file"]) not in names] + new

@@ -237,7 +237,7 @@ def markdown(res: dict) -> str:
     """The comparison as a Markdown report."""
     names = list(res["variants"])
     lines = [
-        "# Learned IP foot-placement tables on the robot (issue 14)", "",
+        "# Learned IP foot-placement tables on the robot", "",
         f"Machine: {res['machine']}; plain MuJoCo (`mjx_walk.cpu`), {res['duration_s']:g} s "
         f"per run, seed 0; base policy `{res['policy']}`. Regenerate with "
         "`python experiments/ip_on_robot.py --grid`.", "",

@@ -1,4 +1,4 @@
-"""Robustness beyond the paper (issue 13), measured in plain MuJoCo on the CPU:
+"""Robustness beyond the paper, measured in plain MuJoCo on the CPU:
 
 1. push-recovery basins (impulse x push phase) at three speeds, with the IP model's prediction;
 2. the speed x slope grid under model and sensing variations, each alone at the ends of its
@@ -8,7 +8,9 @@
 4. step-ups and step-downs of up to 5 cm at 0.6-1.2 m/s (``--terrain``, plain MuJoCo);
 5. the policy for a robot of known 8 ms actuation latency (``checkpoints/latency_8ms.npz``:
    its latency predictor, with the Smith term, set to 8 ms) under section 2's combined
-   variation and under delays that are not its latency.
+   variation and under delays that are not its latency, and its at-scale counts
+   (``experiments/results/at_scale.json``: thousands of MJX runs on a GPU, written by
+   ``experiments/grid_counts.py`` from ``experiments/gpu_eval.sh`` grids).
 
     python experiments/robustness.py [--policy checkpoints/default.npz] [--out experiments/results]
         [--only basins,variations,long,terrain,latency] [--reuse] [--workers 2]
@@ -19,14 +21,16 @@ not committed); the sections outside ``--only`` are kept from there or from
 ``OUT/robustness.json``, and ``--reuse`` keeps the saved ones inside it too. Then
 ``OUT/robustness.json`` ({machine, policy, sections...}),
 ``robustness.md`` and figures ``robustness_basins.png``, ``robustness_variations.png``,
-``robustness_long.png`` are (re)written from all saved sections. Every grid section calls
-``mjx-walk grid --backend cpu``.
+``robustness_long.png`` are (re)written from all saved sections (``--reuse`` with every section
+saved: only the report and figures are rewritten). Every grid section calls
+``mjx-walk grid --backend cpu``; ``robustness.json`` keeps :data:`RUN_KEYS` of each run.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import json
 import os
 import subprocess
@@ -66,9 +70,14 @@ VARIATIONS = {
 VARIATION_DURATION = 10.0  # s: the acceptance window is the last 5 s
 LATENCY_POLICY = "checkpoints/latency_8ms.npz"
 # Committed counts of 1,000-run grids (MJX on a GPU, or the CPU runner) per policy and draw
-# seed, with each policy's sha256 (experiments/results/heldout_1000_2026-12-21/summarize.py)
-AT_SCALE = (ROOT / "experiments" / "results" / "heldout_1000_2026-12-21" / "at_scale.json",
-            ROOT / "experiments" / "results" / "knot_gpu_2026-12-21" / "counts.json")
+# seed, with the sha256 of each policy's parameters (experiments/grid_counts.py)
+AT_SCALE = (ROOT / "experiments" / "results" / "at_scale.json",)
+# Per run, the keys that robustness.json keeps: what the report, its figures and a reader's check
+# of a miss need (the rest of a run's keys: `mjx-walk grid --json`), the heat maps' cost of
+# transport among them; the file stays small.
+RUN_KEYS = ("speed_cmd", "slope_deg", "start", "seed", "fell", "fall_time_s", "steps",
+            "mean_speed", "mean_stance_knee_deg", "cadence_steps_per_s", "cost_of_transport",
+            "mass_scale", "friction", "delay_ms", "obs_noise", "terrain", "accepted")
 HELD_OUT = "all, held-out draw (`--draw-seed 1`)"
 HELD_OUT_3 = "all, held-out draws, 3 per cell (`--draw-seed 1 --seeds 3`, 150 runs)"
 HELD_OUT_3B = "all, held-out draws, 3 per cell (`--draw-seed 2 --seeds 3`, 150 runs)"
@@ -238,7 +247,7 @@ def last_stage_line(policy: str) -> str:
 
     path = policy_io.load_policy(policy)[1].get("config")
     try:
-        cfg = json.loads((ROOT / path).read_text())
+        cfg = json.loads(_committed_text(path))
     except (TypeError, OSError, ValueError):
         return "- The policy was not retuned for this report (its file names no ES config)."
     cfg = cfg.get("config", cfg)
@@ -252,42 +261,59 @@ def last_stage_line(policy: str) -> str:
     rand = ("no model or sensing randomisation" if not var else "model and sensing "
             "randomisation (" + ", ".join(f"{k} {v}" for k, v in var.items() if k != "seeds")
             + ")")
-    return (f"- The policy was not retuned for this report; its last ES stage (`{path}`) saw "
+    where = f"`{path}`" + ("" if (ROOT / path).exists() else ", in the git history")
+    return (f"- The policy was not retuned for this report; its last ES stage ({where}) saw "
             f"{seen} and {rand}.")
+
+
+def _committed_text(path: str) -> str:
+    """The text of the repository file ``path``, or, where it was removed from the tree, of its
+    last committed version (``git show``; the file named in an older policy's metadata)."""
+    f = ROOT / path
+    if f.exists():
+        return f.read_text()
+    rev = subprocess.run(["git", "rev-list", "-1", "HEAD", "--", path], cwd=ROOT,
+                         capture_output=True, text=True).stdout.strip()
+    for at in (rev, f"{rev}^") if rev else ():  # the last commit to touch it, or the one before
+        p = subprocess.run(["git", "show", f"{at}:{path}"], cwd=ROOT, capture_output=True,
+                           text=True)
+        if p.returncode == 0:
+            return p.stdout
+    raise OSError(f"{path}: not in the tree or its history")
+
+
+def params_sha256(path: str | Path) -> str:
+    """sha256 of a policy file's parameters (names, shapes, values as float64), not of its bytes:
+    a file re-saved with other metadata keeps it. The same digest as ``grid_counts.py``'s."""
+    from mjx_walk.policy_io import load_policy
+
+    params = load_policy(path)[0]
+    h = hashlib.sha256()
+    for k in sorted(params):
+        a = np.ascontiguousarray(params[k], dtype=np.float64)
+        h.update(f"{k}{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def at_scale_lines(policy: str) -> list[str]:
     """The report's lines on :data:`AT_SCALE` (every file of it that exists): per policy and
     backend, accepted runs per draw seed and in all, the section's ``policy`` first. A count is
-    filed under the committed file that now holds the content it was made with (sha256), and
-    under ``policy`` if that file's parameters are ``policy``'s; a content no file holds any
-    more is marked with its sha256."""
-    import hashlib
-
-    from mjx_walk.policy_io import load_policy
-
+    filed under the policy file it names; one whose parameters (``params_sha256``) that file
+    no longer holds is marked so."""
     entries = [e for f in AT_SCALE if f.exists() for e in json.loads(f.read_text())]
     if not entries:
         return []
 
-    def sha(path: str) -> str:
-        f = ROOT / path
-        return hashlib.sha256(f.read_bytes()).hexdigest() if f.exists() else ""
-
-    now = {h: p for p in sorted({e["policy"] for e in entries}) if (h := sha(p))}
-    mine = load_policy(ROOT / policy)[0]
-
     @functools.cache  # one load per policy file, not per count
-    def same(path: str) -> bool:
-        other = load_policy(ROOT / path)[0]
-        return other.keys() == mine.keys() and all(np.array_equal(other[k], mine[k])
-                                                   for k in mine)
+    def digest(path: str) -> str:
+        return params_sha256(ROOT / path) if (ROOT / path).exists() else ""
 
+    mine = digest(policy)
     groups: dict[tuple, list] = {}
     for e in entries:
-        pol = now.get(e["sha256"])
-        key = (not (pol is not None and same(pol)), pol or e["policy"], e["sha256"],
-               pol is not None, e["backend"])
+        h = e["params_sha256"]
+        key = (h != mine, e["policy"], h, h == digest(e["policy"]), e["backend"])
         groups.setdefault(key, []).append(e)
     lines = []
     for (other, pol, h, held, be), es in sorted(groups.items()):
@@ -297,20 +323,21 @@ def at_scale_lines(policy: str) -> list[str]:
                           + (f", {e['seeds']}/cell" if e.get("seeds", 20) != 20 else "")
                           + (", picked on it" if e.get("selected_on") else "") + ")"
                           for e in es)
-        who = f"`{pol}`" + ("" if held else f" as of sha256 {h[:12]} (changed since)")
-        who += "" if other else " (this section's policy: the same parameters)"
-        lines.append(f"- {who}, {'MJX on a GPU (H100, H200)' if be == 'mjx' else 'CPU runner'}: "
-                     f"{draws}; **{acc}/{n} ({100 * acc / n:.1f} %)**")
+        who = f"`{pol}`" + ("" if held else f" as of parameters {h[:12]} (changed since)")
+        who += "" if other else " (this section's policy)"
+        where = ", ".join(sorted({e["machine"] for e in es if e.get("machine")}))
+        where = ("MJX" if be == "mjx" else "CPU runner") + (f" on {where}" if where else "")
+        lines.append(f"- {who}, {where}: {draws}; **{acc}/{n} ({100 * acc / n:.1f} %)**")
     return ["At scale: `mjx-walk grid` under all four, walking start, 10 s, 20 runs per cell "
-            "unless noted (`--seeds 20`: 1,000 runs per draw seed; draws 4 and up: draws nothing "
-            "else used; 'picked on it': the draw that chose that policy, a selection's count), "
+            "unless noted (`--seeds 20`: 1,000 runs per draw seed, on draw seeds that no tuning "
+            "step scored; 'picked on it': the draw that chose that policy, a selection's count), "
             "from "
             + ", ".join(f"`{f.relative_to(ROOT)}`" for f in AT_SCALE if f.exists()) + ":", "",
             *lines, ""]
 
 
 def write_report(out: Path, data: dict) -> None:
-    md = ["# Robustness of the shipped policy (issue 13)", "",
+    md = ["# Robustness of the shipped policies", "",
           f"Policy `{data['policy']}`; machine: {data['machine']}. Regenerate with "
           "`python experiments/robustness.py`. A run is *accepted* as on the paper's grid "
           "(no fall, mean speed of the last 5 s within 10 % of the command, stance knee <= 10 "
@@ -385,36 +412,25 @@ def write_report(out: Path, data: dict) -> None:
                f"`{L['policy']}`: the shipped policy's tables with its joint loops softened and "
                "the latency predictor (`pred_lead` 8 ms, with the Smith term `pred_smith`: the "
                "prediction counts the torques commanded and not yet acting) set per speed knot, "
-               "then torso lean, step angle and stance knee nudged at 15 knot cells under the "
-               "combined variation (`experiments/seed_sweep.py --stage 3 --vary latency`; "
-               "`experiments/results/smith_2026-12-18/`), then the posture tables, push-off "
-               "and speed trim of knots searched by CMA-ES under that variation, a knot at a "
-               "time, in rounds 1-15 (`experiments/knot_es.py`; "
-               "`experiments/results/knot_es_2026-12-18/`, `knot_es_2026-12-21/`, "
-               "`knot_es_2026-12-21b/`: some knots scored on low-friction draws, 2.0 m/s -10 "
-               "deg on high-friction ones; the last ten picks adopted on a validation of their "
-               "speed row, 10 draws per cell), then three speed rows (0.8, 1.2, 1.6 m/s) taken "
-               "from variants graded on a GPU, 200 MJX runs per row "
-               "(`experiments/gpu_rows.sh`, `experiments/results/knot_es_2026-12-21c/`), then "
-               "12 knots retuned on the GPU by one CMA-ES per knot, 120 MJX runs per candidate "
-               "under all four (`mjx_walk.optim.es`, regions \"knot\", preset `latency_knots`; "
-               "`experiments/gpu_knots.sh`, `experiments/results/knot_gpu_2026-12-21/`), chosen "
-               "by speed row on selection grids and graded on others. The robot's latency is "
-               "a property "
-               "of the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
+               "then knot cells retuned under the combined variation: coarse sweeps "
+               "(`experiments/seed_sweep.py --stage 3 --vary latency`), CMA-ES a knot at a time "
+               "in plain MuJoCo (`experiments/knot_es.py`), then one CMA-ES per knot on a GPU, "
+               "120 MJX runs per candidate under all four (`mjx_walk.optim.es`, regions "
+               "\"knot\", preset `latency_knots`), each speed row taken from the variant that "
+               "accepted most on selection grids (`experiments/assemble_rows.py`) and graded on "
+               "other draws (the steps: `CHANGELOG.md`). The robot's latency is a property of "
+               "the robot: this policy is for a robot with 8 ms, the shipped one for a robot "
                "without. Same grid and acceptance as above.", "",
                *_success_table("condition", L["variations"])]
         md += ["", "Target: >= 95 % of cells under all four at once (the first row: one draw "
                "of the variation per cell; the second row: three draws per cell; the knot ES "
                "was aimed at cells these two rows failed, so the held-out rows, other draws "
-               "of the same runs that no tuning scored, are the measure; rounds 12-15 chose "
-               "their knots from the held-out rows' misses, so a draw that guided nothing, "
-               "`--draw-seed 3 --seeds 3`, is in `experiments/results/knot_es_2026-12-21b/"
-               "fresh/`: 141 -> 142 of 150 over those rounds). The friction row sets "
+               "of the same runs that no tuning scored, are the measure, though later knot "
+               "rounds chose their knots from the held-out rows' misses). The friction row sets "
                "every run's friction to 0.55, the low end of the range: a third of the "
                "held-out runs have friction below 0.7 and half their misses are there "
-               "(`experiments/results/touchdown_slip_2026-12-21/`: the swing foot lands "
-               "moving forward and skids). The measure of the target is the at-scale one "
+               "(the swing foot lands moving forward and skids: `docs/history.md`). The "
+               "measure of the target is the at-scale one "
                "below (thousands of runs on draws nothing chose): the rows above, 50-150 runs "
                "each, move by a few runs between draws.", "", *at_scale_lines(L["policy"])]
     md += ["## What this does not measure", "",
@@ -466,6 +482,28 @@ def _variations_figure(var: dict, path: Path) -> None:
     _save(fig, path)
 
 
+def _slim(x):
+    """``x`` with every list of runs (a ``runs`` key) cut to :data:`RUN_KEYS` per run."""
+    if isinstance(x, dict):
+        return {k: ([{q: r[q] for q in RUN_KEYS if q in r} for r in v]
+                    if k == "runs" and isinstance(v, list) else _slim(v)) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_slim(v) for v in x]
+    return x
+
+
+def _dumps(x, ind: int = 0) -> str:
+    """JSON of ``x``, indented, with each object or list that holds no other (a run, a basin
+    cell) on one line: a line per run."""
+    pad = " " * ind
+    if isinstance(x, dict) and any(isinstance(v, (dict, list)) for v in x.values()):
+        items = [f"{pad} {json.dumps(k)}: {_dumps(v, ind + 1).lstrip()}" for k, v in x.items()]
+        return pad + "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(x, list) and any(isinstance(v, (dict, list)) for v in x):
+        return pad + "[\n" + ",\n".join(_dumps(v, ind + 1) for v in x) + "\n" + pad + "]"
+    return pad + json.dumps(x)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--policy", default=str(ROOT / "checkpoints" / "default.npz"))
@@ -502,7 +540,8 @@ def main() -> None:
                          if k != "section_wall_s"})
         elif old.get(SECTION_KEYS[name]):
             data[SECTION_KEYS[name]] = old[SECTION_KEYS[name]]
-    atomic_write_text(out / "robustness.json", json.dumps(data, indent=1))
+    data = _slim(data)
+    atomic_write_text(out / "robustness.json", _dumps(data) + "\n")
     write_figures(out, data)
     write_report(out, data)
     print(f"wrote {out}/robustness.json, robustness.md and figures")
