@@ -91,7 +91,7 @@ PRESETS: dict[str, dict] = {
     },
 }
 STAGE_KEYS = {"knot_sweep": {"values", "mode", "starts", "seeds", "duration", "chunk_knots"},
-              "es": {"es"}, "knot_es": {"es", "max_knots"},
+              "es": {"es"}, "knot_es": {"es", "max_knots", "sweep"},
               "validate": {"grid", "heldout"}}
 
 
@@ -372,15 +372,24 @@ def missed_knots(misses: list, max_knots: int) -> list[list[float]]:
 
 def stage_knot_es(ctx: Context, params: dict, st: dict, folder: Path,
                   budget_s: float | None) -> StageResult:
-    """One CMA-ES per knot where the score sweep misses most (:func:`missed_knots`). The
-    knots are chosen once (``knots.json``), so a resumed stage tunes the same ones."""
+    """One CMA-ES per knot where the score sweep (or the stage's own ``sweep``: ``{starts,
+    seeds, duration}`` over the grid) misses most (:func:`missed_knots`). The knots are chosen
+    once (``knots.json``), so a resumed stage tunes the same ones."""
     kpath = folder / "knots.json"
     if kpath.exists():
         knots = json.loads(kpath.read_text())
     else:
-        if ctx.misses is None:  # resumed into this stage: score where it starts
-            ctx.score(params, params)
-        knots = missed_knots(ctx.misses, int(st.get("max_knots", 8)))
+        if "sweep" in st:  # the misses of a bigger sweep than the score's
+            sw = st["sweep"]
+            runs = run_population([params], ctx.grid_sweep(
+                starts=tuple(sw["starts"]), seeds=int(sw["seeds"]),
+                duration=float(sw["duration"])), ctx.sim)[0]
+            misses = [[r["speed_cmd"], r["slope_deg"]] for r in runs if not r["accepted"]]
+        else:
+            if ctx.misses is None:  # resumed into this stage: score where it starts
+                ctx.score(params, params)
+            misses = ctx.misses
+        knots = missed_knots(misses, int(st.get("max_knots", 8)))
         folder.mkdir(parents=True, exist_ok=True)
         policy_io.atomic_write_text(kpath, json.dumps(knots))
     if not knots:
