@@ -68,6 +68,19 @@ PRESETS: dict[str, dict] = {
              "es": {"base": "grid", "popsize": 16, "generations": 30, "sigma": 0.5, "seeds": 8,
                     "push_force": [0.0], "start": ["walking", "rest"], "duration": 10.0,
                     "first_seed": 1000}},
+            # Between the knots: the speed regions again, each also scored at the speeds
+            # halfway to its neighbours (where the knots blend), small steps from the knots'.
+            {"name": "mid", "kind": "es",
+             "es": {"base": "grid_regions", "generations": 20, "popsize": 16, "sigma": 0.15,
+                    "seeds": 2, "midpoints": 2, "push_force": [0.0, 0.0]}},
+            # A second knot round on the misses of the validation's own grid (3 seeds, both
+            # starts, 20 s): the 100-run score sweep sees few of them, and a knot that shared
+            # a cell with a knot of the first round gets its turn.
+            {"name": "knots2", "kind": "knot_es", "max_knots": 10,
+             "sweep": {"starts": ["rest", "walking"], "seeds": 3, "duration": 20.0},
+             "es": {"base": "grid", "popsize": 16, "generations": 25, "sigma": 0.3, "seeds": 8,
+                    "push_force": [0.0], "start": ["walking", "rest"], "duration": 10.0,
+                    "first_seed": 2000}},
             {"name": "validate", "kind": "validate",
              "grid": {"starts": ["rest", "walking"], "seeds": 3, "duration": 20.0},
              "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
