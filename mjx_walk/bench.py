@@ -76,19 +76,58 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
 
 
 def cpu_runner_throughput(duration: float) -> dict:
-    """The plain-MuJoCo CPU runner (numpy controller), one thread, one episode."""
-    from mjx_walk import cpu
+    """The plain-MuJoCo CPU runner (numpy controller), one thread, one episode (1 m/s, level,
+    walking start), beside raw ``mj_step`` of the same model on the same trajectory: the
+    episode's applied torques and forces replayed open loop (``mj_step_*`` keys), so
+    ``physics_fraction`` (raw physics wall / runner wall) shows what the controller, the
+    descriptors and the metrics cost on top of the physics. Both on this process's one thread,
+    timed back to back (a loaded machine slows both alike)."""
+    import mujoco
+
+    from mjx_walk import cpu, episode
 
     runner = cpu.Runner()
+    params = P.default_params()
+    scn = scenario.make(1.0, 0.0, None, "walking")
+    runner.run(params, scn, min(duration, 0.5))  # warm the caches and the imports
     t0 = time.perf_counter()
-    summary, _, _ = runner.run(P.default_params(), scenario.make(1.0, 0.0, None, "walking"),
-                               duration)
+    summary, _, _ = runner.run(params, scn, duration)
     wall = time.perf_counter() - t0
-    steps = int(round(float(summary["sim_s"]) / runner.m.opt.timestep))
+    sim_s = float(summary["sim_s"])
+    steps = int(round(sim_s / runner.m.opt.timestep))
+    raw_wall = _mj_step_replay(runner, params, scn, duration)
     return {"name": "cpu_runner_one_thread", "batch": 1, "physics_steps": steps,
             "physics_steps_per_s": steps / wall, "wall_s": wall,
-            "realtime_factor": float(summary["sim_s"]) / wall, "cpu": host.cpu_model(),
-            "threads": 1}
+            "realtime_factor": sim_s / wall,
+            "mj_step_wall_s": raw_wall, "mj_step_physics_steps_per_s": steps / raw_wall,
+            "mj_step_realtime_factor": sim_s / raw_wall, "physics_fraction": raw_wall / wall,
+            "ctrl_substeps": episode.CTRL_SUBSTEPS, "cpu": host.cpu_model(), "threads": 1,
+            "mujoco": mujoco.__version__}
+
+
+def _mj_step_replay(runner, params: dict, scn, duration: float) -> float:
+    """Wall time (s) of the episode's physics alone: its applied torques (the runner's trace)
+    and external forces written each control step, ``mj_step`` for each physics step, from the
+    same initial state (the same trajectory, deterministic, so the same contacts)."""
+    import mujoco
+
+    from mjx_walk import episode
+    from mjx_walk.arrays import fnp, scalars
+
+    _, _, tr = runner.run(params, scn, duration, trace=True)
+    m, d, mc = runner.m, runner.d, runner.mc
+    s = scenario.Scenario(**scalars(scn._asdict()))
+    dt = m.opt.timestep * episode.CTRL_SUBSTEPS
+    forces = [np.array(episode.external_forces(fnp, mc, s, i * dt)) for i in range(len(tr.t))]
+    mujoco.mj_resetData(m, d)
+    d.qpos[:], d.qvel[:] = episode.initial_state(s, runner.spec)
+    mujoco.mj_forward(m, d)
+    t0 = time.perf_counter()
+    for u, f in zip(tr.applied, forces, strict=True):
+        d.ctrl[:] = u
+        d.xfrc_applied[:] = f
+        mujoco.mj_step(m, d, episode.CTRL_SUBSTEPS)
+    return time.perf_counter() - t0
 
 
 def run(sizes: list[int], duration: float, *, peers: bool = False,

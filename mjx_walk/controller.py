@@ -22,7 +22,8 @@ Four parts, each a small pure function that :func:`step` composes (:func:`superv
 The robot is never made to track the pendulum: only its IP projection is steered.
 
 No value-dependent Python branching: every choice is an ``xp.where``, so the function jits and
-vmaps, and runs unchanged under numpy in the CPU runner.
+vmaps, and runs unchanged under numpy in the CPU runner (there under :data:`mjx_walk.arrays.fnp`,
+numpy with fast paths for scalars: hence ``xp.logical_not`` rather than ``~`` on the flags).
 """
 
 from __future__ import annotations
@@ -33,12 +34,14 @@ import numpy as np
 
 from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
-from mjx_walk.arrays import cond
+from mjx_walk.arrays import cond, shortcut
 from mjx_walk.model import RobotSpec
 
 G = RobotSpec().gravity
 _SPEC = RobotSpec()  # segment lengths for the swing-leg geometry
 TORQUE_LIMIT = RobotSpec().torque_limits  # N m, actuator order
+_LIM_HI = np.asarray(TORQUE_LIMIT)
+_LIM_LO = -_LIM_HI
 N_CANDIDATES = 13  # analytic IP policy: step angles searched around theta*
 SEARCH_HALF_WIDTH = 0.12  # rad
 SWING_TOE_UP = 0.1  # rad of swing-foot dorsiflexion for clearance
@@ -107,13 +110,20 @@ def nominal(xp, p: dict, v_des, slope, leg, mass):
     omega* makes the pendulum's average speed over a step equal ``v_des``, using the small-angle
     swing time ``t = asinh(k theta / omega) / k`` (k = sqrt(g / l)) of one half-step.
     """
+    theta_star, omega_star = nominal_omega(xp, p, v_des, leg)
+    push_star = ip.steady_push(omega_star, theta_star, g=G, leg=leg, mass=mass)
+    return theta_star, omega_star, push_star
+
+
+def nominal_omega(xp, p: dict, v_des, leg):
+    """theta* (rad) and omega* (rad/s) of :func:`nominal`, without the push (what the velocity
+    law needs every control step)."""
     theta_star = xp.clip(p["step_angle"], 0.05, 0.6)
     k = xp.sqrt(G / leg)
     v = xp.maximum(v_des, 0.05)
     # Closed form instead of ip.steady_omega's bisection: this runs every control step.
     omega_star = k * theta_star / xp.sinh(leg * k * xp.sin(theta_star) / v)
-    push_star = ip.steady_push(omega_star, theta_star, g=G, leg=leg, mass=mass)
-    return theta_star, omega_star, push_star
+    return theta_star, omega_star
 
 
 def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
@@ -127,10 +137,14 @@ def ip_decision(xp, p: dict, omega_k, v_des, slope, leg, mass):
     def analytic():
         theta_star, omega_star, push_star = nominal(xp, p, v_des, slope, leg, mass)
         offs = xp.linspace(-SEARCH_HALF_WIDTH, SEARCH_HALF_WIDTH, N_CANDIDATES)
-        cand = theta_star[..., None] + offs
-        w_next, viable = ip.step_map(omega_k[..., None], cand, push_star[..., None], g=G,
-                                     leg=leg[..., None], mass=mass)
-        cost = xp.abs(w_next - omega_star[..., None]) + 10.0 * (1.0 - viable)
+        # expand_dims, not x[..., None]: on the CPU (arrays.fnp) a scalar may be a Python float
+        def col(x):
+            return xp.expand_dims(x, -1)
+
+        cand = col(theta_star) + offs
+        w_next, viable = ip.step_map(col(omega_k), cand, col(push_star), g=G, leg=col(leg),
+                                     mass=mass)
+        cost = xp.abs(w_next - col(omega_star)) + 10.0 * (1.0 - viable)
         best = xp.take_along_axis(cand, xp.argmin(cost, axis=-1)[..., None], axis=-1)[..., 0]
         return theta_star + p["fp_gain"] * (best - theta_star), push_star
 
@@ -181,7 +195,7 @@ def speed_trim(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, dt: 
     gain, cap, err_max = p["speed_trim"][0], p["speed_trim"][1], p["speed_trim"][2]
     v_step = (obs.com[0] - cs.x_td) / xp.maximum(cs.t_step + dt, 1e-3)
     err = xp.clip(v_des - v_step, -err_max, err_max)
-    use = ph.touchdown & (cs.steps >= TRIM_START_STEPS) & ~cs.back
+    use = ph.touchdown & (cs.steps >= TRIM_START_STEPS) & xp.logical_not(cs.back)
     trim = xp.where(use, xp.clip(cs.v_trim + gain * err, -cap, cap), cs.v_trim)
     return trim, xp.where(ph.touchdown, obs.com[0], cs.x_td)
 
@@ -202,20 +216,28 @@ def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
     nothing. A lead that is not the actuation delay mispredicts: the lead is the robot's
     latency, a property of the robot (``experiments/results/smith_2026-12-18/``)."""
     lead = p["pred_lead"]
-    acc = xp.clip((obs.qd - cs.qd_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
-    acc_p = xp.clip((obs.pitch_vel - cs.pitch_vel_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
-    h = 0.5 * lead * lead
-    dx, dv = cond(xp, p["pred_smith"] != 0.0, lambda: _smith(xp, p, cs, lead, dt),
-                  lambda: (xp.zeros(7), xp.zeros(7)))  # numpy skips the term when it is off
-    return obs._replace(q=obs.q + lead * obs.qd + h * acc + dx[:6].reshape(2, 3),
-                        qd=obs.qd + lead * acc + dv[:6].reshape(2, 3),
-                        pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p + dx[6],
-                        pitch_vel=obs.pitch_vel + lead * acc_p + dv[6])
+
+    def ahead():
+        acc = xp.clip((obs.qd - cs.qd_prev) / dt, -PRED_ACC_LIMIT, PRED_ACC_LIMIT)
+        acc_p = xp.clip((obs.pitch_vel - cs.pitch_vel_prev) / dt, -PRED_ACC_LIMIT,
+                        PRED_ACC_LIMIT)
+        h = 0.5 * lead * lead
+        dx, dv = cond(xp, p["pred_smith"] != 0.0, lambda: _smith(xp, p, cs, lead, dt),
+                      lambda: (xp.zeros(7), xp.zeros(7)))  # numpy skips the term when off
+        return obs._replace(q=obs.q + lead * obs.qd + h * acc + dx[:6].reshape(2, 3),
+                            qd=obs.qd + lead * acc + dv[:6].reshape(2, 3),
+                            pitch=obs.pitch + lead * obs.pitch_vel + h * acc_p + dx[6],
+                            pitch_vel=obs.pitch_vel + lead * acc_p + dv[6])
+
+    return shortcut(xp, lead != 0.0, ahead, obs)  # lead 0: obs itself, numpy skips the sums
 
 
 _B_LEFT = np.asarray(SMITH_B)  # left leg in stance: the stance/swing frame is actuator order
 _SWAP = np.array([3, 4, 5, 0, 1, 2])
-_B_RIGHT = np.concatenate([_B_LEFT[:6][_SWAP][:, _SWAP], _B_LEFT[6:][:, _SWAP]])
+# C order, as np.where of the two has always returned it: B @ u rounds differently for a
+# Fortran-ordered B, and arrays.fnp.where hands back the table itself
+_B_RIGHT = np.ascontiguousarray(np.concatenate([_B_LEFT[:6][_SWAP][:, _SWAP],
+                                                _B_LEFT[6:][:, _SWAP]]))
 
 
 def _smith(xp, p: dict, cs: CtrlState, lead, dt: float):
@@ -224,13 +246,16 @@ def _smith(xp, p: dict, cs: CtrlState, lead, dt: float):
     b_act = xp.where(cs.stance == 0, xp.asarray(_B_LEFT), xp.asarray(_B_RIGHT))
     k = xp.round(lead / dt)
     rows = xp.arange(PRED_PERIODS + 1)
-    u_old = ((rows == k)[:, None] * cs.u_hist).sum(axis=0)
+    u_old = xp.sum((rows == k)[:, None] * cs.u_hist, axis=0)
     dx = dv = xp.zeros(7)
     for j in range(PRED_PERIODS):
-        u_j = ((rows == k - 1 - j)[:, None] * cs.u_hist).sum(axis=0)
-        da = xp.where(j < k, p["pred_smith"] * (b_act @ (u_j - u_old)), 0.0)
-        dx = dx + (k - j - 0.5) * dt * dt * da
-        dv = dv + dt * da
+        def period(j=j, dx=dx, dv=dv):
+            u_j = xp.sum((rows == k - 1 - j)[:, None] * cs.u_hist, axis=0)
+            da = xp.where(j < k, p["pred_smith"] * (b_act @ (u_j - u_old)), 0.0)
+            return dx + (k - j - 0.5) * dt * dt * da, dv + dt * da
+
+        # a period beyond the lead adds zeros: numpy skips it
+        dx, dv = shortcut(xp, j < k, period, (dx, dv))
     return dx, dv
 
 
@@ -287,8 +312,8 @@ def supervise(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> Phase:
         t_step=xp.where(touchdown, 0.0, cs.t_step + dt),
         foot_x=xp.where(touchdown, ax_sw0, cs.foot_x),
         # a back step lands behind the CoM: that stance starts past its mid-stance
-        mid_done=(cs.mid_done & ~touchdown) | back_td,
-        flight=~(obs.contact[0] | obs.contact[1]),
+        mid_done=(cs.mid_done & xp.logical_not(touchdown)) | back_td,
+        flight=xp.logical_not(obs.contact[0] | obs.contact[1]),
     )
 
 
@@ -307,7 +332,7 @@ def balance(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, slope,
     """2a. The IP projection; at mid-stance (theta crosses 0) the foot-placement policy picks
     the next step angle and push-off from omega_k (:func:`ip_decision`)."""
     theta, theta_dot, l_ip = desc.ip_state(xp, obs, ph.foot_x, slope)
-    crossing = (~ph.mid_done) & (theta >= 0.0)
+    crossing = xp.logical_not(ph.mid_done) & (theta >= 0.0)
     theta_sw, push = cond(
         xp, crossing, lambda: ip_decision(xp, p, theta_dot, v_des, slope, l_ip, mass),
         lambda: (cs.theta_sw, cs.push))
@@ -317,7 +342,7 @@ def balance(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, slope,
     # never steps at all and falls), latched until the swing foot lands behind the stance foot.
     started = (cs.steps >= 1) | (cs.t_step > START_BACK_T)
     falls_back = (p["back_step"] > 0.5) & (theta < 0.0) & (theta_dot < -BACK_RATE) & started
-    back = ~ph.touchdown & (cs.back | falls_back)
+    back = xp.logical_not(ph.touchdown) & (cs.back | falls_back)
     return Balance(theta=theta, theta_dot=theta_dot, leg=l_ip,
                    omega_k=xp.where(crossing, theta_dot, cs.omega_k), theta_sw=theta_sw,
                    push=push, mid_done=ph.mid_done | crossing, back=back)
@@ -375,7 +400,7 @@ def velocity(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, v_des, slope,
     about the stance foot, against the target gait's orbit) gives the stance-ankle torque, plus
     the push-off late in stance; clipped to what the foot's heel/toe levers hold. N m."""
     h_st, k_st, a_st = legs.st
-    _, omega_star, _ = nominal(xp, p, v_des, slope, bal.leg, mass)
+    _, omega_star = nominal_omega(xp, p, v_des, bal.leg)
     e_now, l_now = desc.orbital(xp, bal.theta, bal.theta_dot, bal.leg)
     e_star, l_star = desc.orbital(xp, 0.0 * bal.theta, omega_star, bal.leg)
     tau_vel = p["vel_gain"][0] * (e_star - e_now) + p["vel_gain"][1] * (l_star - l_now)
@@ -416,17 +441,17 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     tau_st_ankle = velocity(xp, p, seen, legs, bal, v_ref, slope, mass)
     v_trim, x_td = speed_trim(xp, p, cs, obs, ph, v_des, dt)
 
-    st_t = xp.stack([tau_st_hip, tau_st_knee, tau_st_ankle])
-    sw_t = xp.stack(list(tau_sw))
-    left = xp.where(ph.stance == 0, st_t, sw_t)
-    right = xp.where(ph.stance == 0, sw_t, st_t)
-    lim = xp.asarray(TORQUE_LIMIT)
-    ctrl = xp.clip(xp.concatenate([left, right]), -lim, lim)
+    st_t = (tau_st_hip, tau_st_knee, tau_st_ankle)
+    left = ph.stance == 0
+    # actuator order [hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]: stance leg's, swing leg's
+    u = xp.stack([xp.where(left, a, b) for a, b in zip(st_t + tau_sw, tau_sw + st_t,
+                                                       strict=True)])
+    ctrl = xp.clip(u, xp.asarray(_LIM_LO), xp.asarray(_LIM_HI))
 
     cs_next = CtrlState(
         stance=ph.stance,
         t_step=ph.t_step,
-        steps=cs.steps + ph.touchdown.astype(cs.steps.dtype),
+        steps=cs.steps + xp.where(ph.touchdown, 1, 0),
         mid_done=bal.mid_done,
         omega_k=bal.omega_k,
         theta_sw=bal.theta_sw,
@@ -440,5 +465,5 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         u_hist=xp.concatenate([ctrl[None], cs.u_hist[:-1]]),
     )
     info = Info(touchdown=ph.touchdown, foothold=ph.foot_x, theta=bal.theta, flight=ph.flight,
-                stance_knee=split_legs(xp, obs, ph.stance).st[1])  # as measured
+                stance_knee=xp.where(ph.stance == 0, obs.q[0, 1], obs.q[1, 1]))  # as measured
     return ctrl, cs_next, info

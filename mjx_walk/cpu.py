@@ -3,6 +3,7 @@ as the MJX rollout, with no JAX at run time."""
 
 from __future__ import annotations
 
+import math
 import time
 from typing import NamedTuple
 
@@ -11,9 +12,15 @@ import numpy as np
 
 from mjx_walk import episode, metrics, variation
 from mjx_walk import model as robot
+from mjx_walk.arrays import fnp, scalars
 from mjx_walk.scenario import Scenario
 
 ACT_QVEL = np.array([3, 4, 5, 6, 7, 8])
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """``np.isfinite(a).all()`` of a small float array, on its Python floats (~4x faster)."""
+    return all(map(math.isfinite, a.tolist()))
 
 
 class Trace(NamedTuple):
@@ -30,6 +37,22 @@ class Trace(NamedTuple):
     applied: np.ndarray | None = None  # (T, 6) torques that acted (the delayed command)
 
 
+class DataView:
+    """The ``MjData`` arrays the descriptors read, fetched once: each ``d.qpos``-style access
+    builds a new numpy view of the same buffer (~0.2-0.5 us, ten a control step), and the
+    buffers stay put for the life of the ``MjData``. Any other attribute comes from ``d``."""
+
+    FIELDS = ("qpos", "qvel", "xpos", "xipos", "cvel", "subtree_com", "geom_xpos", "geom_xmat")
+
+    def __init__(self, d: mujoco.MjData):
+        self.d = d
+        for k in self.FIELDS:
+            setattr(self, k, getattr(d, k))
+
+    def __getattr__(self, name: str):
+        return getattr(self.d, name)
+
+
 class Descriptive:
     """The descriptive controller as a CPU agent: :mod:`mjx_walk.episode` with numpy params.
 
@@ -41,13 +64,18 @@ class Descriptive:
 
     def __init__(self, params: dict):
         self.p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+        self._view: DataView | None = None
 
     def start(self, mc, d, scn, duration):
-        self.pc = episode.policy_at(np, self.p, scn)  # the command is fixed for the episode
-        return episode.start(np, self.pc, mc, d, scn, duration)
+        # The command is fixed for the episode: the tables are resolved once, to scalars.
+        self.pc = scalars(episode.policy_at(np, self.p, scn))
+        return episode.start(fnp, self.pc, mc, d, scn, duration)
 
     def act(self, mc, cs, d, scn, dt, noise_step=None, ground=None):
-        return episode.act(np, self.pc, mc, cs, d, scn, dt, noise_step=noise_step,
+        view = self._view
+        if view is None or view.d is not d:
+            view = self._view = DataView(d)
+        return episode.act(fnp, self.pc, mc, cs, view, scn, dt, noise_step=noise_step,
                            ground=ground)
 
 
@@ -77,11 +105,11 @@ class Runner:
         m, d, mc = self.m, self.d, self.mc
         if isinstance(agent, dict):
             agent = Descriptive(agent)
-        scn = Scenario(*[np.asarray(x) for x in scn])
+        scn = Scenario(**scalars(scn._asdict()))
         self.var.apply(scn.mass_scale, scn.friction)
         k_delay = int(scn.delay_steps)
         noisy = float(scn.obs_noise) != 0.0
-        hist = variation.init_history(np) if k_delay else None
+        hist = variation.init_history(fnp) if k_delay else None
         mujoco.mj_resetData(m, d)
         d.qpos[:], d.qvel[:] = episode.initial_state(scn, self.spec)
         mujoco.mj_forward(m, d)
@@ -91,21 +119,26 @@ class Runner:
         rec = [] if trace else None
         t0 = time.perf_counter()
         kw = {} if self.ground is None else {"ground": self.ground}
+        # The applied forces change only with the push: both tables once, one picked a step.
+        forces = {on: episode.external_forces(fnp, mc, scn, None, on=np.bool_(on))
+                  for on in (False, True)}
+        # MjData's arrays once (each d.<field> access builds a new view of the same buffer)
+        qpos, qvel, d_ctrl, d_xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied
+        substeps = episode.CTRL_SUBSTEPS
         for i in range(n):
             if noisy:
                 kw["noise_step"] = i
             obs, ctrl, cs, info = agent.act(mc, cs, d, scn, dt, **kw)
             if hist is not None:
-                hist, applied = variation.delay(np, hist, np.asarray(ctrl, float), k_delay)
-                d.ctrl[:] = applied
+                hist, applied = variation.delay(fnp, hist, np.asarray(ctrl, float), k_delay)
+                d_ctrl[:] = applied
             else:
-                d.ctrl[:] = ctrl
-            d.xfrc_applied[:] = episode.external_forces(np, mc, scn, i * dt)
-            for _ in range(episode.CTRL_SUBSTEPS):
-                mujoco.mj_step(m, d)
-            finite = bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
-            acc = episode.record(np, acc, obs, d.ctrl.copy(), info, scn, (i + 1) * dt, dt,
-                                 d.qvel[ACT_QVEL], diverged=not finite)
+                d_ctrl[:] = ctrl
+            d_xfrc[:] = forces[bool(episode.push_on(fnp, scn, i * dt))]
+            mujoco.mj_step(m, d, substeps)
+            finite = _all_finite(qpos) and _all_finite(qvel)
+            acc = episode.record(fnp, acc, obs, d_ctrl.copy(), info, scn, (i + 1) * dt, dt,
+                                 qvel[ACT_QVEL], diverged=not finite)
             if rec is not None:
                 from mjx_walk.descriptors import forward_speed
                 v_fw = float(forward_speed(np, obs, scn.slope))
@@ -117,6 +150,7 @@ class Runner:
             if bool(acc.fell):
                 break
         wall = time.perf_counter() - t0
+        acc = metrics.Acc(*[np.asarray(a) for a in acc])  # numpy arrays, whatever fnp gave
         summary = episode.summarize(np, acc, scn, mc)
         summary["wall_s"] = wall
         tr = None

@@ -14,11 +14,15 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from mjx_walk import model as robot
 
 _TRUNK = robot.RobotSpec().hat_length  # m, hip to the top of the trunk
 CONTACT_EPS = 0.004  # m: a heel/toe sphere this close to the floor counts as touching
 BODY_TOUCH = 0.005  # m: a non-foot geom this close to the floor is on it (a fall)
+_Q_LEG = np.asarray(robot.Q_LEG)  # (2, 3) qpos / qvel addresses [leg][hip, knee, ankle]
+_XZ = np.array([0, 2])  # the x and z components of a 3-vector
 
 
 class Obs(NamedTuple):
@@ -48,49 +52,52 @@ def observe(xp, mc: robot.ModelConsts, d, ground_z=None) -> Obs:
     coordinates either way (the controller stays blind to the ground height)."""
     root = mc.torso_body_id
     c = d.subtree_com[root]
-    m = xp.asarray(mc.body_mass)
-    ang = d.cvel[:, 0:3]
-    lin = d.cvel[:, 3:6]
+    cvel = d.cvel
     # Linear velocity of each body CoM = lin (at the tree's CoM) + ang x (xipos - c).
-    v = lin + xp.cross(ang, d.xipos - c[None, :])
-    com_vel = (m[:, None] * v).sum(axis=0) / mc.total_mass
+    v = cvel[:, 3:6] + xp.cross(cvel[:, 0:3], d.xipos - c)
+    com_vel = xp.sum(xp.asarray(mc.body_mass)[:, None] * v, axis=0) / mc.total_mass
     qpos, qvel = d.qpos, d.qvel
-    q = xp.stack([qpos[xp.asarray(robot.Q_LEG[0])], qpos[xp.asarray(robot.Q_LEG[1])]])
-    qd = xp.stack([qvel[xp.asarray(robot.Q_LEG[0])], qvel[xp.asarray(robot.Q_LEG[1])]])
-    fid = xp.asarray(mc.foot_geom_ids.reshape(-1))
-    gz = d.geom_xpos[fid, 2]
+    # Gathers (copies), never slices of d's arrays: on the CPU those are views of MjData, which
+    # the next mj_step overwrites under the controller state that keeps them. A column first,
+    # then a 1-D gather: numpy's 2-D fancy index costs three times as much.
+    q, qd = qpos[_Q_LEG], qvel[_Q_LEG]
+    fid = mc.foot_geom_ids  # (2, 2): [leg][heel, toe]
+    geom_xpos = d.geom_xpos
+    gz = geom_xpos[:, 2][fid]
     if ground_z is not None:
-        gz = gz - ground_z(d.geom_xpos[fid, 0])
-    contact = (gz.reshape(2, 2) - mc.contact_radius).min(axis=1) < CONTACT_EPS
-    ank = d.xpos[xp.asarray(mc.foot_body_ids)]
-    knee = d.xpos[xp.asarray(mc.shank_body_ids)]
-    hip = d.xpos[root]
+        gz = gz - ground_z(geom_xpos[:, 0][fid])
+    # the lower of heel and toe (the radius after the min: rounding is monotone, so the same)
+    contact = xp.minimum(gz[:, 0], gz[:, 1]) - mc.contact_radius < CONTACT_EPS
+    xpos = d.xpos
+    ankle = xpos[xp.asarray(mc.foot_body_ids)[:, None], _XZ]  # (2, 2) [leg][x, z]
+    knee_ids = xp.asarray(mc.shank_body_ids)
+    knee_z = xpos[:, 2][knee_ids]
+    hip = xpos[root][_XZ]
     pitch = qpos[robot.Q_PITCH]
-    head_z = hip[2] + _TRUNK * xp.cos(pitch)
+    head_z = xpos[root, 2] + _TRUNK * xp.cos(pitch)
     # Lowest point of each capsule/sphere: centre height - |axis_z| * half-length - radius
     # (geom_xmat is (ngeom, 9) in MjData and (ngeom, 3, 3) in mjx.Data).
     gids = xp.asarray(mc.body_geom_ids)
-    axis_z = d.geom_xmat[gids].reshape(-1, 9)[:, 8]
-    low = (d.geom_xpos[gids, 2] - xp.abs(axis_z) * xp.asarray(mc.body_geom_half)
+    axis_z = d.geom_xmat.reshape(-1, 9)[:, 8][gids]
+    low = (geom_xpos[:, 2][gids] - xp.abs(axis_z) * xp.asarray(mc.body_geom_half)
            - xp.asarray(mc.body_geom_radius))
-    knee_z = knee[:, 2]
     if ground_z is not None:
-        low = low - ground_z(d.geom_xpos[gids, 0])
-        knee_z = knee_z - ground_z(knee[:, 0])
+        low = low - ground_z(geom_xpos[:, 0][gids])
+        knee_z = knee_z - ground_z(xpos[:, 0][knee_ids])
         head_z = head_z - ground_z(hip[0])
     return Obs(
-        com=xp.stack([c[0], c[2]]),
-        com_vel=xp.stack([com_vel[0], com_vel[2]]),
-        hip=xp.stack([hip[0], hip[2]]),
+        com=c[_XZ],
+        com_vel=com_vel[0::2],
+        hip=hip,
         pitch=pitch,
         pitch_vel=qvel[robot.Q_PITCH],
         q=q,
         qd=qd,
-        ankle=xp.stack([ank[:, 0], ank[:, 2]], axis=-1),
+        ankle=ankle,
         contact=contact,
         knee_z=knee_z,
         head_z=head_z,
-        body_clearance=low.min(),
+        body_clearance=xp.min(low),
     )
 
 
@@ -131,8 +138,9 @@ def forward_speed(xp, obs: Obs, slope):
 def fallen(xp, obs: Obs, slope):
     """True if the robot fell: any non-foot body (trunk, head, thigh, shank) touches the floor,
     the torso is low or pitched over, a knee is near the floor, or the state is non-finite."""
-    bad = ~(xp.isfinite(obs.com).all() & xp.isfinite(obs.com_vel).all() & xp.isfinite(obs.q).all())
+    bad = xp.logical_not(xp.all(xp.isfinite(
+        xp.concatenate([obs.com, obs.com_vel, obs.q.reshape(-1)]))))
     touch = obs.body_clearance < BODY_TOUCH
-    low = touch | (obs.hip[1] < 0.45) | (obs.knee_z.min() < 0.08) | (obs.head_z < 0.6)
+    low = touch | (obs.hip[1] < 0.45) | (xp.min(obs.knee_z) < 0.08) | (obs.head_z < 0.6)
     pitched = xp.abs(obs.pitch) > 1.0
     return bad | low | pitched

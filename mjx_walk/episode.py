@@ -58,15 +58,23 @@ def initial_state(scn: Scenario, spec: robot.RobotSpec | None = None):
     return qpos, qvel
 
 
-def external_forces(xp, mc: robot.ModelConsts, scn: Scenario, t):
+def push_on(xp, scn: Scenario, t):
+    """True while the push acts at time ``t`` (s): ``[push_start, push_start + push_duration)``."""
+    return (t >= scn.push_start) & (t < scn.push_start + scn.push_duration)
+
+
+def external_forces(xp, mc: robot.ModelConsts, scn: Scenario, t, *, on=None):
     """(nbody, 6) ``xfrc_applied``: slope gravity on every body plus the push on the torso.
 
     The push is horizontal (perpendicular to gravity), forward positive, active in
-    ``[push_start, push_start + push_duration)``. The slope force follows the scenario's
-    ``mass_scale`` (the bodies it acts on are that much heavier).
+    ``[push_start, push_start + push_duration)`` (:func:`push_on`). The slope force follows the
+    scenario's ``mass_scale`` (the bodies it acts on are that much heavier). ``on``: the push
+    state instead of the time (``t`` unused): the forces are constant in an episode but for
+    the push, so the CPU runner computes both once.
     """
     f = extra_gravity_force(xp, xp.asarray(mc.body_mass) * scn.mass_scale, scn.slope)
-    on = (t >= scn.push_start) & (t < scn.push_start + scn.push_duration)
+    if on is None:
+        on = push_on(xp, scn, t)
     fp = xp.where(on, scn.push_force, 0.0)
     push = xp.stack([fp * xp.cos(scn.slope), 0.0 * fp, -fp * xp.sin(scn.slope)])
     sel = (xp.arange(f.shape[0]) == mc.torso_body_id)[:, None]

@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mjx_walk.arrays import shortcut
 from mjx_walk.model import RobotSpec
 
 MAX_STEPS = 160  # touchdowns recorded per episode (60 s at 0.4 s a step needs 150)
@@ -92,22 +93,26 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
 
     ``push_sign``: +1 for a forward push (the peak is the largest forward speed), -1 for a
     backward one (the most negative)."""
-    alive = ~acc.fell
+    alive = xp.logical_not(acc.fell)  # not ~: fast on the CPU runner's scalars (arrays.fnp)
     fell = acc.fell | fell_now
     fall_time = xp.where(alive & fell_now, t, acc.fall_time)
-    live = alive & ~fell_now
+    live = alive & xp.logical_not(fell_now)
     td = live & touchdown & (acc.n_td < MAX_STEPS)
     idx = xp.minimum(acc.n_td, MAX_STEPS - 1)
-    hit = (xp.arange(MAX_STEPS) == idx) & td
-    td_time = xp.where(hit, t, acc.td_time)
-    td_foot = xp.where(hit, foothold, acc.td_foot)
-    td_com = xp.where(hit, com_x, acc.td_com)
-    power = xp.maximum(ctrl * qd_act, 0.0).sum()
+
+    def write():
+        hit = (xp.arange(MAX_STEPS) == idx) & td
+        return (xp.where(hit, t, acc.td_time), xp.where(hit, foothold, acc.td_foot),
+                xp.where(hit, com_x, acc.td_com))
+
+    # the (MAX_STEPS,) records change only at a touchdown: numpy writes them only then
+    td_time, td_foot, td_com = shortcut(xp, td, write, (acc.td_time, acc.td_foot, acc.td_com))
+    power = xp.sum(xp.maximum(ctrl * qd_act, 0.0))
     in_mark = (t >= acc.t_mark) & (t - dt < acc.t_mark)
     in_peak = (t >= push_start) & (t <= push_start + PEAK_WINDOW_S)
     return Acc(
         t=xp.where(live, t, acc.t), fell=fell, fall_time=fall_time,
-        n_td=acc.n_td + td.astype(acc.n_td.dtype),
+        n_td=acc.n_td + xp.where(td, 1, 0),
         td_time=td_time, td_foot=td_foot, td_com=td_com, com_x0=acc.com_x0,
         com_x=xp.where(live, com_x, acc.com_x),
         com_mark=xp.where(in_mark, xp.where(live, com_x, acc.com_x), acc.com_mark),
@@ -115,14 +120,14 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
         window=acc.window,
         work=acc.work + xp.where(live, power * dt, 0.0),
         knee_sum=acc.knee_sum + xp.where(live, stance_knee, 0.0),
-        torque_sum=acc.torque_sum + xp.where(live, ((ctrl / TAU_MAX) ** 2).mean(), 0.0),
+        torque_sum=acc.torque_sum + xp.where(live, xp.mean((ctrl / TAU_MAX) ** 2), 0.0),
         knee_n=acc.knee_n + xp.where(live, 1.0, 0.0),
         peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, push_sign * v_fw),
                             acc.peak_speed),
         flight_time=acc.flight_time + xp.where(live & flight, dt, 0.0),
         prev_ctrl=xp.where(live, ctrl, acc.prev_ctrl),
         chatter_sum=acc.chatter_sum + xp.where(
-            live & (acc.knee_n > 0), (((ctrl - acc.prev_ctrl) / TAU_MAX) ** 2).mean(), 0.0),
+            live & (acc.knee_n > 0), xp.mean(((ctrl - acc.prev_ctrl) / TAU_MAX) ** 2), 0.0),
     )
 
 
