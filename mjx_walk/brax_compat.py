@@ -26,13 +26,22 @@ def device_put_replicated(x: Any, devices: Sequence[jax.Device]) -> Any:
       x: a pytree of arrays (any shapes).
       devices: the target devices (e.g. ``jax.local_devices()[:n]``).
     Returns:
-      the pytree with leaves of shape (len(devices), *leaf.shape), one slice per device.
+      the pytree with leaves of shape (len(devices), *leaf.shape), one slice per device, strongly
+      typed (a weakly typed leaf comes back with its dtype, not weak).
     """
     devices = list(devices)
-    sharding = NamedSharding(Mesh(np.array(devices), ("d",)), PartitionSpec("d"))
+    # The mesh axis is named "i", as Brax's pmap axis (``_PMAP_AXIS_NAME`` of its agents): on
+    # jax >= 0.10 pmap runs as a jit over a mesh named after its axis, and its outputs carry
+    # that mesh. A state put on another mesh has other shardings than the step's own outputs,
+    # and the pmapped training epoch compiled twice (first call, then every later one).
+    sharding = NamedSharding(Mesh(np.array(devices), ("i",)), PartitionSpec("i"))
 
     def put(leaf: Any) -> jax.Array:
-        stacked = jnp.stack([jnp.asarray(leaf)] * len(devices))
+        leaf = jnp.asarray(leaf)
+        # Strong types, for the same reason: the pmapped step returns strongly typed leaves,
+        # and a weakly typed leaf of the first state (Brax's PPO state has one) is another
+        # input type on the first call than on the later ones.
+        stacked = jnp.stack([jnp.asarray(leaf, leaf.dtype)] * len(devices))
         return jax.device_put(stacked, sharding)
 
     return jax.tree_util.tree_map(put, x)

@@ -23,6 +23,25 @@
 :func:`wrap_for_training` is the Brax training wrapper (vmap, episode, auto-reset) with an
 auto-reset that draws a NEW command and push for every finished episode (Brax's own resets to the
 first state of each slot); pass it to ``ppo.train(wrap_env_fn=...)``.
+
+MuJoCo Playground's clients drive it unmodified (interface.md): ``WalkEnv`` has the ``MjxEnv``
+surface (``mj_model``, ``mjx_model``, ``xml_path``, ``dt``/``ctrl_dt``, ``sim_dt``,
+``n_substeps``, ``unwrapped``, ``__init__(config, config_overrides)``), so
+``mujoco_playground.wrapper.wrap_for_brax_training`` and ``brax.training.agents.ppo.train`` take
+it as they take a Playground env:
+
+* Playground's default auto-reset (no ``full_reset``) puts back the first state's ``data`` and
+  ``obs`` but keeps ``info``. ``data.time`` is 0 only at an episode's start, so a step that
+  finds ``data.time == 0`` with a clock ``info["i"] > 0`` knows the wrapper restarted the
+  episode and starts the controller, clock, speed filter, delay history and metric accumulators
+  afresh from that data (:meth:`WalkEnv._episode_start`, the one function ``reset`` uses too).
+* ``step`` updates ``state.metrics`` in place of rebuilding it, so keys that wrappers add
+  (Brax's ``EvalWrapper`` adds ``reward``) survive a step.
+* Every physics call reads ``self._mjx_model``, the attribute Playground's
+  ``BraxDomainRandomizationVmapWrapper`` swaps for each environment's model, so a
+  ``randomization_fn(model, rng) -> (model, in_axes)`` acts (friction, masses, ...).
+* ``delay_ms`` and ``obs_noise`` in the config draw an actuation delay and an observation noise
+  per episode (the machinery of :mod:`mjx_walk.variation`, as the ES rollout's ``vary=True``).
 """
 
 from __future__ import annotations
@@ -37,7 +56,7 @@ from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 from flax import struct
 from ml_collections import config_dict
 
-from mjx_walk import descriptors, episode, residual, rollout
+from mjx_walk import descriptors, episode, residual, rollout, variation
 from mjx_walk import model as robot
 from mjx_walk.scenario import Scenario
 
@@ -51,7 +70,12 @@ def default_config() -> config_dict.ConfigDict:
     ``init_noise`` (rad, rad/s: initial-state noise), ``push`` (``prob``, force range N, duration
     range s, start range s; the sign is random), ``residual_scale`` (4,), ``speed_tau`` (s: the
     low-pass of the forward speed the speed reward sees), ``reward_config`` (``scales`` per term,
-    ``speed_sigma`` m/s), ``track_metrics``.
+    ``speed_sigma`` m/s), ``track_metrics``, ``delay_ms`` ([low, high] ms: the actuation delay
+    of an episode, uniform over the whole 4 ms control periods between
+    :func:`mjx_walk.variation.delay_steps` of low and high) and ``obs_noise`` ([low, high] rad:
+    the std of the noise on the joint angles the controller sees, uniform per episode; rates get
+    10x in rad/s, :func:`mjx_walk.variation.noisy`). ``[0, 0]`` (the default) for both compiles
+    the nominal environment.
     """
     dt = float(robot.load_model().opt.timestep)
     cfg = config_dict.create(
@@ -73,6 +97,8 @@ def default_config() -> config_dict.ConfigDict:
             speed_sigma=0.4,  # m/s: wide enough that a 0.3 m/s error still has a gradient
         ),
         track_metrics=False,
+        delay_ms=[0.0, 0.0],
+        obs_noise=[0.0, 0.0],
     )
     cfg.lock()
     return cfg
@@ -119,19 +145,38 @@ class WalkEnv(Env):
     residual policy's (:mod:`mjx_walk.residual`).
 
     Args:
-      config: :func:`default_config` (or a modified copy).
+      config: :func:`default_config` (or a modified copy; it is copied, not changed).
+      config_overrides: flattened keys to override, as Playground's ``MjxEnv`` takes them
+        (``{"push.prob": 0.0, "speeds": [0.65]}``).
       base_params: the base descriptive policy (format-2 dict); default the shipped policy.
     """
 
     def __init__(self, config: config_dict.ConfigDict | None = None,
+                 config_overrides: dict[str, Any] | None = None, *,
                  base_params: dict | None = None):
-        self._config = config or default_config()
-        cfg = self._config
+        cfg = (config or default_config()).copy_and_resolve_references()
+        cfg.lock()
+        if config_overrides:
+            cfg.update_from_flattened_dict(config_overrides)
+        self._config = cfg
         self.sim = rollout.Sim()
-        self._mx, self._mc = self.sim.mx, self.sim.mc
-        self._dt = float(self.sim.m.opt.timestep) * episode.CTRL_SUBSTEPS
+        # Playground's domain-randomisation wrapper swaps this attribute for each environment's
+        # model inside its vmap: every physics call below must read it, never self.sim.mx.
+        self._mjx_model = self.sim.mx
+        self._mc = self.sim.mc
+        self._sim_dt = float(self.sim.m.opt.timestep)
+        self._dt = self._sim_dt * episode.CTRL_SUBSTEPS
         if abs(self._dt - float(cfg.ctrl_dt)) > 1e-12:
             raise ValueError(f"ctrl_dt {cfg.ctrl_dt} differs from the model's {self._dt}")
+        if abs(self._sim_dt - float(cfg.sim_dt)) > 1e-12:
+            raise ValueError(f"sim_dt {cfg.sim_dt} differs from the model's {self._sim_dt}")
+        var = variation.validate_sample_spec(
+            {"delay_ms": list(cfg.delay_ms), "obs_noise": list(cfg.obs_noise)}, 1)
+        self._delay_steps = tuple(variation.delay_steps(x) for x in var["delay_ms"])
+        self._obs_noise = tuple(var["obs_noise"])
+        # Python flags, fixed per env: a nominal config compiles exactly the nominal step.
+        self._delay_on = self._delay_steps[1] > 0
+        self._noise_on = self._obs_noise[1] > 0.0
         if base_params is None:
             from mjx_walk import policy_io
 
@@ -162,19 +207,56 @@ class WalkEnv(Env):
 
     @property
     def dt(self) -> float:
-        """Control period, s."""
+        """Control period (one env step), s."""
         return self._dt
+
+    @property
+    def ctrl_dt(self) -> float:
+        """Control period (one env step), s (Playground's name for :attr:`dt`)."""
+        return self._dt
+
+    @property
+    def sim_dt(self) -> float:
+        """Physics time step, s."""
+        return self._sim_dt
+
+    @property
+    def n_substeps(self) -> int:
+        """Physics steps per env step."""
+        return episode.CTRL_SUBSTEPS
 
     @property
     def config(self) -> config_dict.ConfigDict:
         return self._config
 
+    # --- MuJoCo Playground MjxEnv surface ----------------------------------------------------
+
+    @property
+    def mj_model(self):
+        """The compiled ``mujoco.MjModel`` (flat floor)."""
+        return self.sim.m
+
+    @property
+    def mjx_model(self):
+        """The ``mjx.Model`` the physics runs on (per environment under a randomisation
+        wrapper, which replaces ``_mjx_model``)."""
+        return self._mjx_model
+
+    @property
+    def xml_path(self) -> str:
+        """The MJCF file of :attr:`mj_model` (the shipped robot XML)."""
+        return str(robot.MODEL_XML)
+
     # --- sampling ----------------------------------------------------------------------------
 
     def sample_scenario(self, rng: jax.Array) -> Scenario:
-        """A random command (grid speed x grid slope), start and push for one episode."""
+        """A random command (grid speed x grid slope), start and push for one episode, and its
+        actuation delay, observation noise and noise seed (config ``delay_ms``, ``obs_noise``)."""
         cfg = self._config
         ks = jax.random.split(rng, 8)
+        # The variation draws come from a key of their own, so the command and push streams
+        # are those of the env before it had variations (same rng, same episodes).
+        kv = jax.random.split(jax.random.fold_in(rng, 1), 3)
         speed = jax.random.choice(ks[0], self._speeds)
         slope = jax.random.choice(ks[1], self._slopes)
         walking = jax.random.uniform(ks[2]) < cfg.walking_start
@@ -183,9 +265,13 @@ class WalkEnv(Env):
         sign = jnp.where(jax.random.uniform(ks[5]) < 0.5, -1.0, 1.0)
         dur = jax.random.uniform(ks[6], minval=cfg.push.duration[0], maxval=cfg.push.duration[1])
         start = jax.random.uniform(ks[7], minval=cfg.push.start[0], maxval=cfg.push.start[1])
+        delay = jax.random.randint(kv[0], (), self._delay_steps[0], self._delay_steps[1] + 1)
+        noise = jax.random.uniform(kv[1], minval=self._obs_noise[0], maxval=self._obs_noise[1])
+        seed = jax.random.randint(kv[2], (), 0, np.iinfo(np.int32).max)  # the noise hash's
         return as_jax(Scenario(speed=speed, slope=slope,
                                push_force=jnp.where(pushed, sign * mag, 0.0), push_start=start,
-                               push_duration=dur, walking=walking, seed=jnp.asarray(0)))
+                               push_duration=dur, walking=walking, seed=seed,
+                               delay_steps=delay, obs_noise=noise))
 
     def reset(self, rng: jax.Array) -> State:
         """A new episode: random command, push and initial-state noise."""
@@ -202,23 +288,34 @@ class WalkEnv(Env):
         scn = as_jax(scn)
         from mujoco import mjx
 
-        d = mjx.make_data(self._mx).replace(qpos=jnp.asarray(qpos0, jnp.float32),
-                                            qvel=jnp.asarray(qvel0, jnp.float32))
-        d = mjx.forward(self._mx, d)
+        mx = self._mjx_model
+        d = mjx.make_data(mx).replace(qpos=jnp.asarray(qpos0, jnp.float32),
+                                      qvel=jnp.asarray(qvel0, jnp.float32))
+        d = mjx.forward(mx, d)
         p = episode.policy_at(jnp, self._base, scn)
-        cs, acc = episode.start(jnp, p, self._mc, d, scn, self._duration)
-        o = descriptors.observe(jnp, self._mc, d)
-        info = {"rng": rng, "cs": cs, "p": p, "scn": scn, "i": jnp.asarray(0, jnp.int32),
-                "v_lp": o.com_vel[0]}
-        if self._config.track_metrics:
-            info["acc"] = acc
-        # No weak types: the state after reset must have the types of the state after a step,
-        # or every jitted consumer (Brax's training epoch) compiles twice.
-        info = jax.tree_util.tree_map(lambda x: jnp.asarray(x, x.dtype), info)
+        info = {"rng": rng, "p": p, "scn": scn} | self._episode_start(p, scn, d)
         zero = jnp.zeros(())
         metrics = {f"reward/{k}": zero for k in self._scales} | {"speed_error": zero}
-        return State(data=d, obs=self._features(o, cs, p, scn), reward=zero, done=zero,
+        o = descriptors.observe(jnp, self._mc, d)
+        return State(data=d, obs=self._features(o, info["cs"], p, scn), reward=zero, done=zero,
                      metrics=metrics, info=info)
+
+    def _episode_start(self, p: dict, scn: Scenario, d) -> dict[str, Any]:
+        """The ``info`` entries that start an episode from data ``d`` (after forward
+        kinematics, ``data.time`` 0): controller state ``cs``, control-step clock ``i``, speed
+        filter ``v_lp`` (m/s), and where enabled the delay's torque history ``hist`` and the
+        metric accumulators ``acc``. :meth:`reset_to` and a wrapper's restart in :meth:`step`
+        both take them from here."""
+        cs, acc = episode.start(jnp, p, self._mc, d, scn, self._duration)
+        o = descriptors.observe(jnp, self._mc, d)
+        out = {"cs": cs, "i": jnp.asarray(0, jnp.int32), "v_lp": o.com_vel[0]}
+        if self._delay_on:
+            out["hist"] = variation.init_history(jnp, d.ctrl)
+        if self._config.track_metrics:
+            out["acc"] = acc
+        # No weak types: the state after reset must have the types of the state after a step,
+        # or every jitted consumer (Brax's training epoch) compiles twice.
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x, x.dtype), out)
 
     def _features(self, o, cs, p, scn):
         return residual.features(jnp, o, cs, p, scn.speed, scn.slope, self._mc.leg_length,
@@ -251,18 +348,28 @@ class WalkEnv(Env):
 
     def step(self, state: State, action: jax.Array) -> State:
         """One control period with the residual ``action`` (4,) in [-1, 1]."""
-        info = state.info
+        info = self._restart_if_reset(state)
         scn, cs = info["scn"], info["cs"]
         dt = self._dt
         a = jnp.clip(action, -1.0, 1.0)
         done0 = state.done > 0.5  # fell earlier in this action repeat: stay frozen
         p = residual.apply(jnp, info["p"], a, self._scale, self._lo, self._hi)
         t = info["i"].astype(jnp.float32) * dt
-        obs_d, ctrl, cs2, ci, d2, finite = rollout.control_step(
-            self._mx, self._mc, p, cs, state.data, scn, t, dt)
+        mx = self._mjx_model
+        kw = {}
+        if self._noise_on:
+            kw["step"] = info["i"]
+        if self._delay_on:
+            kw["hist"] = info["hist"]
+        out = rollout.control_step(mx, self._mc, p, cs, state.data,
+                                   self._physics_scenario(mx, scn), t, dt, **kw)
+        obs_d, _, cs2, ci, d2, finite = out[:6]
+        ctrl = d2.ctrl  # what acted (the delayed command), for the power cost and metrics
         keep = done0 | ~finite
         d = rollout._freeze(keep, state.data, d2)
         cs_next = jax.tree_util.tree_map(lambda x, y: jnp.where(keep, x, y), cs, cs2)
+        if self._delay_on:
+            info = dict(info, hist=jnp.where(keep, info["hist"], out[6]))
         o = descriptors.observe(jnp, self._mc, d)
         fell = (descriptors.fallen(jnp, o, scn.slope) | ~finite).astype(jnp.float32)
         v_lp = info["v_lp"] + (dt / float(self._config.speed_tau)) * (o.com_vel[0] - info["v_lp"])
@@ -277,8 +384,12 @@ class WalkEnv(Env):
         terms = {k: jnp.where(jnp.isfinite(v), v, 0.0) * live for k, v in terms.items()}
         reward = dt * sum(self._scales[k] * v for k, v in terms.items())
         reward = reward + self._scales["fall"] * fell * live
-        metrics = {f"reward/{k}": v for k, v in terms.items()} | {
-            "reward/fall": fell * live, "speed_error": jnp.abs(v_lp - scn.speed) * live}
+        # Update, never rebuild: wrappers add keys of their own (Brax's EvalWrapper: "reward"),
+        # and a scan over steps needs the same metrics keys in and out.
+        metrics = dict(state.metrics)
+        metrics.update({f"reward/{k}": v for k, v in terms.items()})
+        metrics.update({"reward/fall": fell * live,
+                        "speed_error": jnp.abs(v_lp - scn.speed) * live})
         info = dict(info, cs=cs_next, i=info["i"] + 1, v_lp=v_lp)
         if "acc" in info:
             info["acc"] = episode.record(jnp, info["acc"], obs_d, ctrl, ci, scn, t + dt, dt,
@@ -286,6 +397,27 @@ class WalkEnv(Env):
         done = jnp.maximum(fell, done0.astype(jnp.float32))
         return state.replace(data=d, obs=self._features(o, cs_next, info["p"], scn),
                              reward=reward, done=done, metrics=metrics, info=info)
+
+    def _restart_if_reset(self, state: State) -> dict[str, Any]:
+        """``state.info``, with the episode started afresh where an auto-reset wrapper put the
+        first state's data back but kept the old episode's info (Playground's default
+        auto-reset): ``data.time`` is 0 only at an episode's start, the clock ``i`` is not."""
+        info = state.info
+        restarted = (state.data.time < 0.5 * self._sim_dt) & (info["i"] > 0)
+        fresh = self._episode_start(info["p"], info["scn"], state.data)
+        old = {k: info[k] for k in fresh}
+        return dict(info) | jax.tree_util.tree_map(
+            lambda x, y: jnp.where(restarted, x, y), fresh, old)
+
+    def _physics_scenario(self, mx, scn: Scenario) -> Scenario:
+        """``scn`` with ``mass_scale`` per body (nbody,), the model's masses over the nominal
+        ones: the slope's gravity force (:func:`mjx_walk.episode.external_forces`) then acts
+        on the masses a randomisation wrapper put in ``mx``. Exactly ``scn.mass_scale`` (times
+        m / m = 1) on the nominal model. The controller is not told (nominal ``mc``)."""
+        nominal = jnp.asarray(self._mc.body_mass, jnp.float32)
+        ratio = jnp.where(nominal > 0.0, mx.body_mass / jnp.where(nominal > 0.0, nominal, 1.0),
+                          1.0)
+        return scn._replace(mass_scale=scn.mass_scale * ratio)
 
 
 class ResampleAutoReset(Wrapper):
@@ -355,7 +487,7 @@ def replay(params: dict, mlp_arrays: dict, scn: Scenario, duration: float,
         cfg.episode_length = n
         cfg.track_metrics = True
         cfg.residual_scale = [float(x) for x in mlp.scale]
-    env = WalkEnv(cfg, params)
+    env = WalkEnv(cfg, base_params=params)
     q, v = env.sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
     pp = {"w": [(jnp.asarray(w, jnp.float32), jnp.asarray(b, jnp.float32))
                 for w, b in mlp.weights],

@@ -164,7 +164,7 @@ def env_config(cfg: dict, *, track_metrics: bool = False):
 def make_env(cfg: dict, base: dict | None = None, *, track_metrics: bool = False):
     """The training (or, with ``track_metrics``, evaluation) environment of a config."""
     return walk_env.WalkEnv(env_config(cfg, track_metrics=track_metrics),
-                            base if base is not None else base_params(cfg))
+                            base_params=base if base is not None else base_params(cfg))
 
 
 def network_factory(cfg: dict):
