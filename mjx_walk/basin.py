@@ -17,7 +17,6 @@ Units: impulses in N s (negative = backward), phases as fractions of the step ti
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 
 import numpy as np
@@ -216,25 +215,17 @@ def summary(cells: list[dict]) -> dict:
     }
 
 
-def _cpu_cell(job) -> dict:
-    """One basin cell in plain MuJoCo (a worker process): its ``replay`` JSON object."""
-    from mjx_walk import cpu
-
-    p, scn, duration, policy = job
-    r, _ = cpu.replay_json(cpu.Runner(), p, scn, duration, policy=policy)
-    for k in ("touchdown_times_s", "footholds_x", "step_speeds"):
-        r.pop(k, None)
-    return r
-
-
 def measure(p: dict, spec: BasinSpec, *, backend: str = "cpu", policy: str = "",
-            variation: dict | None = None, workers: int = 0) -> dict:
+            variation: dict | None = None, workers: int = 0, robot: RobotSpec | None = None
+            ) -> dict:
     """Measure one basin: the reference run, every (impulse, phase) cell (plain MuJoCo, one
     process per core, or ONE batched MJX call), the IP prediction. Returns the basin JSON
     object of interface.md (``speed_cmd``, ``slope_deg``, ``cells``) plus the reference step,
     the variation, a :func:`summary` and the wall time (s). ``variation``: keyword values of
-    :func:`mjx_walk.scenario.make` (mass_scale, friction, delay_ms, obs_noise), for every cell."""
-    from mjx_walk import metrics
+    :func:`mjx_walk.scenario.make` (mass_scale, friction, delay_ms, obs_noise), for every cell.
+    ``robot``: the robot's spec (None: the shipped robot); the cells run through
+    :mod:`mjx_walk.evaluate` (its one CPU pool, or one batched MJX call)."""
+    from mjx_walk import evaluate
     from mjx_walk import variation as V
 
     var = dict(variation or {})
@@ -244,29 +235,23 @@ def measure(p: dict, spec: BasinSpec, *, backend: str = "cpu", policy: str = "",
     if backend == "cpu":
         from mjx_walk import cpu
 
-        _, acc, _ = cpu.Runner().run(p, ref, spec.duration)
+        _, acc, _ = cpu.Runner(robot).run(p, ref, spec.duration)
     else:
         from mjx_walk import rollout
 
-        _, acc, _ = rollout.replay(p, ref, spec.duration, vary=vary)
+        _, acc, _ = rollout.replay(p, ref, spec.duration, vary=vary, spec=robot)
     t_td, step_t = reference_step(acc.td_time, int(np.asarray(acc.n_td)), spec.after)
     cells = scenarios(spec, t_td, step_t, **var)
     if backend == "cpu":
-        from multiprocessing import get_context
-
-        jobs = [(p, c, spec.duration, policy) for c in cells]
-        with get_context("spawn").Pool(workers or os.cpu_count()) as pool:
-            results = pool.map(_cpu_cell, jobs)
+        jobs = [(p, c, spec.duration, policy, None, None, robot) for c in cells]
+        results = evaluate.cpu_map(evaluate._cpu_job, jobs, workers or None)
     else:
-        from mjx_walk import rollout
-
-        res = rollout.evaluate({k: np.asarray(v)[None] for k, v in p.items()},
-                               scenario.stack(cells), spec.duration, vary=vary)
-        results = [metrics.to_json({k: np.asarray(v)[0, i] for k, v in res.items()}, None, c,
-                                   duration=spec.duration, backend="mjx",
-                                   controller="descriptive", policy=policy, wall_s=0.0,
-                                   lists=False) for i, c in enumerate(cells)]
-    viable = ip_viable(policy_at(p, spec), spec, step_t)
+        sim = None if robot is None else evaluate.sim_of(robot)
+        results = evaluate.run_cells({k: np.asarray(v)[None] for k, v in p.items()}, cells,
+                                     spec.duration, policy=policy, sim=sim)[0]
+    rs = robot or RobotSpec()
+    viable = ip_viable(policy_at(p, spec), spec, step_t, mass=rs.total_mass,
+                       leg=rs.ip_leg_length)
     out_cells = cells_json(spec, results, viable)
     return {
         "speed_cmd": float(spec.speed), "slope_deg": float(spec.slope_deg), "backend": backend,

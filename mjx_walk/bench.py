@@ -70,12 +70,13 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
     rec = {"name": "mjx_walk_closed_loop", "batch": batch, "physics_steps": steps,
            "physics_steps_per_s": batch * steps / best, "wall_s": best, "compile_s": compile_s,
            "realtime_factor": batch * duration / best, "fell_fraction": fell,
-           "iterations": s.iterations, "ls_iterations": s.ls_iterations}
+           "iterations": s.iterations, "ls_iterations": s.ls_iterations,
+           "model_hash": robot.model_hash(s)}
     rec.update(_device_info())
     return rec
 
 
-def cpu_runner_throughput(duration: float) -> dict:
+def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None) -> dict:
     """The plain-MuJoCo CPU runner (numpy controller), one thread, one episode (1 m/s, level,
     walking start), beside raw ``mj_step`` of the same model on the same trajectory: the
     episode's applied torques and forces replayed open loop (``mj_step_*`` keys), so
@@ -86,7 +87,7 @@ def cpu_runner_throughput(duration: float) -> dict:
 
     from mjx_walk import cpu, episode
 
-    runner = cpu.Runner()
+    runner = cpu.Runner(spec)
     params = P.default_params()
     scn = scenario.make(1.0, 0.0, None, "walking")
     runner.run(params, scn, min(duration, 0.5))  # warm the caches and the imports
@@ -132,24 +133,27 @@ def _mj_step_replay(runner, params: dict, scn, duration: float) -> float:
 
 def run(sizes: list[int], duration: float, *, peers: bool = False,
         cpu_runner: bool = False, levers: bool = False,
-        peer_sizes: list[int] | None = None, lever_size: int | None = None) -> Iterator[dict]:
-    """Yield one measurement dict per batch size (and per peer / lever when asked)."""
+        peer_sizes: list[int] | None = None, lever_size: int | None = None,
+        spec: robot.RobotSpec | None = None) -> Iterator[dict]:
+    """Yield one measurement dict per batch size (and per peer / lever when asked);
+    ``spec``: the robot (``--robot``; default the shipped one)."""
+    base = spec or robot.RobotSpec()
     for b in sizes:
-        yield rollout_throughput(b, duration)
+        yield rollout_throughput(b, duration, spec)
     if levers:
         b = lever_size or max(sizes)
         for it, ls in ((1, 4), (2, 4), (4, 8), (8, 16)):
-            spec = dataclasses.replace(robot.RobotSpec(), iterations=it, ls_iterations=ls)
-            rec = rollout_throughput(b, duration, spec)
+            lever = dataclasses.replace(base, iterations=it, ls_iterations=ls)
+            rec = rollout_throughput(b, duration, lever)
             rec["lever"] = f"iterations={it},ls_iterations={ls}"
             yield rec
     if cpu_runner:
-        yield cpu_runner_throughput(min(duration, 10.0))
+        yield cpu_runner_throughput(min(duration, 10.0), spec)
     if peers:
         from mjx_walk import bench_peers
 
         steps = int(round(duration / 0.002))
-        xml = robot.build_mjcf()
+        xml = robot.build_mjcf(base)
         ps = peer_sizes or sizes
         yield from bench_peers.bench_mujoco_rollout(xml, ps, steps, nthread=os.cpu_count())
         yield from bench_peers.bench_brax_walker2d(ps, max(1, steps // 4))

@@ -129,13 +129,38 @@ def _scenario_args(a):
     return scenario.make(a.speed, a.slope, _push(a.push), a.start, a.seed, **var)
 
 
-def _load(path: str):
+def _load(path: str, spec=None):
+    """A policy file of the robot ``spec`` (None: the shipped robot), or exit 2 with one line."""
     from mjx_walk.policy_io import PolicyError, load_policy
 
     try:
-        return load_policy(path)
+        return load_policy(path, spec)
     except PolicyError as e:
         raise UsageError(str(e)) from None
+
+
+def _load_base(path: str, spec=None):
+    """A policy to start training from: one of the robot ``spec``, or one of the shipped robot
+    (a warm start for another robot); exit 2 with one line if it is neither."""
+    if spec is None:
+        return _load(path)
+    from mjx_walk.policy_io import PolicyError, load_policy
+
+    try:
+        return load_policy(path, spec)
+    except PolicyError:
+        return _load(path)
+
+
+def _robot_spec(a):
+    """``--robot`` of a command -> a RobotSpec, or None for the shipped robot (no flag or an
+    empty object)."""
+    over = _robot_arg(getattr(a, "robot", None))
+    if not over:
+        return None
+    from mjx_walk import model
+
+    return model.spec_from_overrides(over)
 
 
 def _out_path(p: str | None) -> Path | None:
@@ -183,7 +208,11 @@ def _replay(a) -> dict:
         raise UsageError("--controller lipm runs on --backend cpu only (its QP is CPU code)")
     scn = _scenario_args(a)
     ter = _terrain_arg(a)
-    params, meta, kind = _load(a.policy)  # neither imports MuJoCo
+    spec = _robot_spec(a)
+    params, meta, kind = _load(a.policy, spec)  # neither imports MuJoCo
+    if spec is not None and (kind != "descriptive" or a.controller != "descriptive"):
+        raise UsageError("--robot replays a descriptive policy (lipm and descriptive+mlp run "
+                         "on the shipped robot)")
     if kind == "descriptive+mlp" and a.controller == "descriptive":
         a.controller = kind  # the file's MLP residual on top of its descriptive policy
         if _varies([scn]):
@@ -200,7 +229,7 @@ def _replay(a) -> dict:
     if a.backend == "cpu":
         from mjx_walk import cpu, video
 
-        runner = cpu.Runner(terrain=ter)
+        runner = cpu.Runner(spec, terrain=ter)
         if a.controller == "lipm":
             from mjx_walk.baseline.agent import LipmAgent
 
@@ -247,7 +276,7 @@ def _replay(a) -> dict:
             summary, acc, logs = walk_env.replay(params, meta["mlp"], scn, a.duration)
         else:
             summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]),
-                                                terrain=ter)
+                                                terrain=ter, spec=spec)
         result = metrics.to_json(summary, acc, scn, duration=a.duration, backend="mjx",
                                  controller=a.controller, policy=str(a.policy),
                                  wall_s=time.perf_counter() - t0)
@@ -361,8 +390,11 @@ def cmd_grid(a) -> int:
     push = _push(a.push)
     var = _variation_args(a, ranges=True)
     ter = _terrain_arg(a)
-    params, meta, kind = _load(a.policy)
+    spec = _robot_spec(a)
+    params, meta, kind = _load(a.policy, spec)
     mlp = meta["mlp"] if kind == "descriptive+mlp" else None
+    if mlp is not None and spec is not None:
+        raise UsageError("--robot runs a descriptive policy (descriptive+mlp: the shipped robot)")
     if mlp is not None and a.backend == "mjx":  # the batched rollout has no residual network
         raise UsageError("grid with a descriptive+mlp policy runs on --backend cpu only")
     if mlp is not None and var:
@@ -376,7 +408,7 @@ def cmd_grid(a) -> int:
                            duration=a.duration, terrain=ter)
     t0 = time.perf_counter()
     results = evaluate.run(params, sweep, backend=a.backend, policy=str(a.policy),
-                           workers=a.workers or None, mlp=mlp)
+                           workers=a.workers or None, mlp=mlp, robot=spec)
     wall = time.perf_counter() - t0
 
     print(f"{'speed':>6} {'slope':>6} {'start':>7} {'seed':>4} {'fell':>5} {'mean_v':>7} "
@@ -431,14 +463,15 @@ def cmd_basin(a) -> int:
         if not 0.0 <= float(ph) < 1.0:
             raise UsageError(f"--phases must lie in [0, 1), got {float(ph)}")
     var = _variation_values(a)
-    params, meta, kind = _load(a.policy)
+    rspec = _robot_spec(a)
+    params, meta, kind = _load(a.policy, rspec)
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     spec = basin.BasinSpec(speed=a.speed, slope_deg=a.slope, impulses=tuple(float(j) for j in imps),
                            phases=tuple(float(p) for p in phases),
                            push_duration=a.push_duration, after=a.after, duration=a.duration)
     try:
         r = basin.measure(params, spec, backend=a.backend, policy=str(a.policy), variation=var,
-                          workers=a.workers)
+                          workers=a.workers, robot=rspec)
     except basin.NoReferenceStep as e:
         raise UsageError(str(e)) from None
     imps_l = sorted({c["impulse_ns"] for c in r["cells"]})
@@ -498,11 +531,18 @@ def cmd_train_es(a) -> int:
         cfg["generations"] = a.generations
     if a.time_budget is not None:
         _finite("time-budget", a.time_budget, 1.0, 1e7)
-    base = _load(a.base)[0] if a.base else None
+    spec = _robot_spec(a)
+    base = _load_base(a.base, spec)[0] if a.base else None
     if a.refine_steps < 0:
         raise UsageError("--refine-steps must be >= 0")
+    sim = None
+    if spec is not None:
+        from mjx_walk import evaluate
+
+        sim = evaluate.sim_of(spec)
     r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
-                    time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps)
+                    time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps,
+                    sim=sim)
     print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
     return 0
 
@@ -550,8 +590,12 @@ def cmd_train_ppo(a) -> int:
 
     try:
         cfg = ppo.resolve_config(a.config, quick=a.quick)
+        over = _robot_arg(a.robot)
+        if over:
+            cfg["robot"] = over
         if a.base:
-            _load(a.base)  # checked here: exits 2 with one line if it is not a policy
+            # checked here: exits 2 with one line if it is not a policy of the robot
+            _load(a.base, _robot_spec(a))
             cfg["base"] = str(Path(a.base).resolve())
         if a.segments is not None:
             if a.segments < 1:
@@ -640,8 +684,10 @@ def cmd_bench(a) -> int:
     except ValueError:
         raise UsageError(f"--peer-batch must be a comma list of integers, got {a.peer_batch!r}") \
             from None
+    spec = _robot_spec(a)
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
-                         levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch):
+                         levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch,
+                         spec=spec):
         print(json.dumps(rec), flush=True)
     return 0
 
@@ -665,6 +711,11 @@ def _variation_flags(p, ranges: bool = False):
                    help=f"actuation delay, ms, 0..50 (whole 4 ms control periods){r}")
     p.add_argument("--obs-noise", dest="obs_noise", default=None,
                    help=f"joint-angle noise std, rad (rates 10x, rad/s), 0..0.1{r}")
+
+
+def _robot_flag(p):
+    p.add_argument("--robot", default=None,
+                   help="ROBOT.json: RobotSpec field overrides (default: the shipped robot)")
 
 
 def _terrain_flag(p):
@@ -691,6 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="H.264 MP4 at real time, 30 fps (needs OpenGL: EGL or OSMesa headless)")
     p.add_argument("--gif", default=None,
                    help="animated stick figure at real time, 20 fps (matplotlib only, no GL)")
+    _robot_flag(p)
     p.set_defaults(fn=cmd_replay)
 
     p = sub.add_parser("demo", help="replay the shipped policy with the paper's push")
@@ -719,6 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of the LO:HI draws (each run its own draw from it; "
                         f"default {DRAW_SEED})")
     _terrain_flag(p)
+    _robot_flag(p)
     p.set_defaults(fn=cmd_grid)
 
     p = sub.add_parser("basin", help="push-recovery basin: impulse x phase at one command")
@@ -737,6 +790,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None)
     p.add_argument("--plot", default=None)
     _variation_flags(p)
+    _robot_flag(p)
     p.set_defaults(fn=cmd_basin)
 
     for name, fn, hlp in (("train-es", cmd_train_es, "tune the policy by ES over a grid"),
@@ -751,6 +805,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--quick", action="store_true")
         p.add_argument("--base", default=None,
                        help="policy .npz to start from (default: the shipped policy)")
+        if name in ("train-es", "train-ppo"):
+            _robot_flag(p)
         if name == "train-ppo":
             p.add_argument("--segments", type=int, default=None,
                            help="number of ppo.train segments (one checkpoint each)")
@@ -769,7 +825,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tune", help="the whole chain from a base policy to a grid policy")
     p.add_argument("--out", required=True)
     p.add_argument("--config", default=None, help="preset name (paper, quick) or JSON file")
-    p.add_argument("--robot", default=None, help="ROBOT.json: RobotSpec field overrides")
+    _robot_flag(p)
     p.add_argument("--base", default="defaults",
                    help="policy .npz to start from, or 'defaults' (the hand-set parameters)")
     p.add_argument("--seed", type=int, default=0)
@@ -799,6 +855,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--levers", action="store_true", help="also solver-iteration variants")
     p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
     p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")
+    _robot_flag(p)
     p.set_defaults(fn=cmd_bench)
     return ap
 

@@ -35,13 +35,14 @@ import numpy as np
 from mjx_walk import descriptors as desc
 from mjx_walk import ip, ip_policy
 from mjx_walk.arrays import cond, shortcut
-from mjx_walk.model import RobotSpec
+from mjx_walk.model import ModelConsts, RobotSpec
 
-G = RobotSpec().gravity
-_SPEC = RobotSpec()  # segment lengths for the swing-leg geometry
-TORQUE_LIMIT = RobotSpec().torque_limits  # N m, actuator order
-_LIM_HI = np.asarray(TORQUE_LIMIT)
-_LIM_LO = -_LIM_HI
+# Every robot number (mass, segment lengths, foot levers, torque limits) comes from the
+# ModelConsts that step() takes (built from the robot's RobotSpec): nothing here is tuned for
+# one robot's 0.80 m legs or 30 kg, but SMITH_B (the predictor's torque-to-acceleration table,
+# measured on the shipped robot; its term is off, pred_smith 0, in every policy but the
+# latency one).
+G = RobotSpec().gravity  # m/s^2, physics (not a robot field: model.SIM_FIELDS)
 N_CANDIDATES = 13  # analytic IP policy: step angles searched around theta*
 SEARCH_HALF_WIDTH = 0.12  # rad
 SWING_TOE_UP = 0.1  # rad of swing-foot dorsiflexion for clearance
@@ -52,7 +53,7 @@ PRED_ACC_LIMIT = 200.0  # rad/s^2: clip of the finite-difference accelerations o
 # ankle and the torso pitch)/d(torque at the stance hip, knee, ankle, swing hip, knee, ankle),
 # rad/s^2 per N m, of this robot in single stance, contacts on (MuJoCo's qacc by finite
 # differences at 277 instants of nominal walks at 0.4-1.6 m/s, mean;
-# experiments/results/smith_2026-12-18/probe.py B, B.json)
+# the smith probe of docs/history.md)
 SMITH_B = (
     (3.958, 4.910, 1.860, 1.617, 0.269, -0.170),
     (4.910, 9.310, 4.615, 0.492, 0.301, -0.005),
@@ -63,8 +64,8 @@ SMITH_B = (
     (1.033, 0.163, -0.123, 0.988, 0.046, -0.104),
 )
 PRED_PERIODS = 3  # the torque history of the Smith term: up to 12 ms of lead at 4 ms
-COP_TOE = 0.15  # m: usable centre-of-pressure lever ahead of the ankle (toe at 0.18)
-COP_HEEL = 0.04  # m: behind the ankle (heel at 0.05)
+COP_TOE_MARGIN = 0.03  # m: the usable centre-of-pressure lever stops this short of the toe
+COP_HEEL_MARGIN = 0.01  # m: and this short of the heel (shipped robot: 0.15 and 0.04 m)
 MIN_STEP = 0.08  # m: the shortest step that counts as a touchdown
 BACK_RATE = 0.05  # rad/s: the IP swinging back (theta < 0) faster than this calls a back step
 BACK_MARGIN = 0.05  # m: a back step lands this far behind the capture point
@@ -214,7 +215,7 @@ def predict(xp, p: dict, cs: CtrlState, obs: desc.Obs, dt: float) -> desc.Obs:
     ``s * SMITH_B @ (u[k - 1 - j] - u[k])`` more (``u[r]``: the command of r + 1 periods ago,
     :data:`SMITH_B` in the stance/swing frame of the present stance leg). s = 0 adds exactly
     nothing. A lead that is not the actuation delay mispredicts: the lead is the robot's
-    latency, a property of the robot (``experiments/results/smith_2026-12-18/``)."""
+    latency, a property of the robot (docs/history.md, the Smith term)."""
     lead = p["pred_lead"]
 
     def ahead():
@@ -348,7 +349,8 @@ def balance(xp, p: dict, cs: CtrlState, obs: desc.Obs, ph: Phase, v_des, slope,
                    push=push, mid_done=ph.mid_done | crossing, back=back)
 
 
-def swing_leg(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, t_step, v_des, slope):
+def swing_leg(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, t_step, v_des, slope,
+              mc: ModelConsts):
     """2b. Foot placement by the swing leg: the swing hip drives the thigh to the landing pose
     where the IP touches down at theta_sw (with CoM-speed feedback ``fp_kv``); the swing knee is
     flexed for clearance, then extended to the touchdown policy's angle; the swing foot is held
@@ -366,9 +368,9 @@ def swing_leg(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, t_step, v_de
     x_cp = obs.com[0] + obs.com_vel[0] * xp.sqrt(xp.maximum(obs.com[1], 0.3) / G)
     x_target = xp.where(bal.back, x_cp - BACK_MARGIN, x_target)
     # Hip-to-ankle vector of the landing pose; the thigh leads it by the knee's half-angle.
-    dz = xp.maximum(obs.hip[1] - 0.06, 0.3)
+    dz = xp.maximum(obs.hip[1] - mc.ankle_height, 0.3)
     leg_angle = xp.arctan2(x_target - obs.hip[0], dz)
-    l1, l2 = _SPEC.thigh_length, _SPEC.shank_length
+    l1, l2 = mc.thigh_length, mc.shank_length
     thigh_target = leg_angle + xp.arctan2(l2 * xp.sin(sw_knee_td), l1 + l2 * xp.cos(sw_knee_td))
     thigh_sw = h_sw - obs.pitch
     # Swing knee: flexed for clearance in early swing and while the thigh is still well short of
@@ -395,7 +397,13 @@ def posture(xp, p: dict, obs: desc.Obs, legs: Legs, slope, tau_sw_hip):
     return tau_torso - tau_sw_hip, tau_st_knee
 
 
-def velocity(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, v_des, slope, mass: float):
+def cop_levers(mc: ModelConsts) -> tuple[float, float]:
+    """The usable centre-of-pressure levers (m) ahead of and behind the ankle."""
+    return mc.toe_lever - COP_TOE_MARGIN, mc.heel_lever - COP_HEEL_MARGIN
+
+
+def velocity(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, v_des, slope, mass: float,
+             levers: tuple[float, float]):
     """2c. Velocity control: a linear policy on the orbital-state error (energy, angular momentum
     about the stance foot, against the target gait's orbit) gives the stance-ankle torque, plus
     the push-off late in stance; clipped to what the foot's heel/toe levers hold. N m."""
@@ -409,13 +417,15 @@ def velocity(xp, p: dict, obs: desc.Obs, legs: Legs, bal: Balance, v_des, slope,
     # The ankle can only move the centre of pressure within the foot: clip the velocity-control
     # torque to what the heel/toe levers hold (else the foot rolls and the ankle loses authority),
     # and press a foot that rolled onto its heel back down (toes-up rotation is negative).
-    tau_bal = xp.clip(tau_vel + p["vel_bias"], -COP_TOE * mass * G, COP_HEEL * mass * G)
+    toe, heel = levers
+    tau_bal = xp.clip(tau_vel + p["vel_bias"], -toe * mass * G, heel * mass * G)
     foot_rot = obs.pitch - h_st + k_st - a_st
     tau_flat = p["foot_flat_kp"] * xp.minimum(foot_rot, 0.0)
     return tau_bal + tau_po + tau_flat - p["st_ankle_damp"] * legs.st_rate[2]
 
 
-def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mass: float):
+def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float,
+         mc: ModelConsts):
     """One control step: supervisor, balance (foot placement, velocity), posture, joint PD.
 
     Args:
@@ -425,7 +435,8 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
         tables once per episode, not every control step).
       cs: controller state; obs: descriptors of the current instant.
       v_des: commanded speed (m/s); slope (rad, uphill +); dt: control period (s);
-      mass: total robot mass (kg).
+      mc: the robot's constants (:func:`mjx_walk.model.model_consts`): total mass, segment
+        lengths, foot levers, torque limits.
 
     Returns:
       ``(ctrl, cs_next, info)`` with ctrl the 6 joint torques (N m) in actuator order
@@ -433,12 +444,13 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     """
     ph = supervise(xp, p, cs, obs, dt)
     v_ref = v_des + cs.v_trim  # what the IP layer aims at (v_des while the trim is off)
+    mass = mc.total_mass
     bal = balance(xp, p, cs, obs, ph, v_ref, slope, mass)
     seen = predict(xp, p, cs, obs, dt)  # the joint loops' view (``obs`` itself at lead 0)
     legs = split_legs(xp, seen, ph.stance)
-    tau_sw = swing_leg(xp, p, seen, legs, bal, ph.t_step, v_des, slope)
+    tau_sw = swing_leg(xp, p, seen, legs, bal, ph.t_step, v_des, slope, mc)
     tau_st_hip, tau_st_knee = posture(xp, p, seen, legs, slope, tau_sw[0])
-    tau_st_ankle = velocity(xp, p, seen, legs, bal, v_ref, slope, mass)
+    tau_st_ankle = velocity(xp, p, seen, legs, bal, v_ref, slope, mass, cop_levers(mc))
     v_trim, x_td = speed_trim(xp, p, cs, obs, ph, v_des, dt)
 
     st_t = (tau_st_hip, tau_st_knee, tau_st_ankle)
@@ -446,7 +458,7 @@ def step(xp, p: dict, cs: CtrlState, obs: desc.Obs, v_des, slope, dt: float, mas
     # actuator order [hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r]: stance leg's, swing leg's
     u = xp.stack([xp.where(left, a, b) for a, b in zip(st_t + tau_sw, tau_sw + st_t,
                                                        strict=True)])
-    ctrl = xp.clip(u, xp.asarray(_LIM_LO), xp.asarray(_LIM_HI))
+    ctrl = xp.clip(u, xp.asarray(-mc.torque_limit), xp.asarray(mc.torque_limit))
 
     cs_next = CtrlState(
         stance=ph.stance,

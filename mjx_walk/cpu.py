@@ -138,7 +138,7 @@ class Runner:
             mujoco.mj_step(m, d, substeps)
             finite = _all_finite(qpos) and _all_finite(qvel)
             acc = episode.record(fnp, acc, obs, d_ctrl.copy(), info, scn, (i + 1) * dt, dt,
-                                 qvel[ACT_QVEL], diverged=not finite)
+                                 qvel[ACT_QVEL], mc, diverged=not finite)
             if rec is not None:
                 from mjx_walk.descriptors import forward_speed
                 v_fw = float(forward_speed(np, obs, scn.slope))

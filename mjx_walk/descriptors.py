@@ -18,9 +18,12 @@ import numpy as np
 
 from mjx_walk import model as robot
 
-_TRUNK = robot.RobotSpec().hat_length  # m, hip to the top of the trunk
 CONTACT_EPS = 0.004  # m: a heel/toe sphere this close to the floor counts as touching
 BODY_TOUCH = 0.005  # m: a non-foot geom this close to the floor is on it (a fall)
+FALL_HIP_Z = 0.45  # m: a hip lower than this is a fall (x leg length / 0.80 m)
+FALL_HEAD_Z = 0.6  # m: a head lower than this is a fall (x leg length / 0.80 m)
+FALL_KNEE_Z = 0.08  # m: a knee lower than this is a fall
+_NOMINAL_LEG = robot.RobotSpec().leg_length  # m, the leg the heights above are set for
 _Q_LEG = np.asarray(robot.Q_LEG)  # (2, 3) qpos / qvel addresses [leg][hip, knee, ankle]
 _XZ = np.array([0, 2])  # the x and z components of a 3-vector
 
@@ -74,7 +77,7 @@ def observe(xp, mc: robot.ModelConsts, d, ground_z=None) -> Obs:
     knee_z = xpos[:, 2][knee_ids]
     hip = xpos[root][_XZ]
     pitch = qpos[robot.Q_PITCH]
-    head_z = xpos[root, 2] + _TRUNK * xp.cos(pitch)
+    head_z = xpos[root, 2] + mc.hat_length * xp.cos(pitch)
     # Lowest point of each capsule/sphere: centre height - |axis_z| * half-length - radius
     # (geom_xmat is (ngeom, 9) in MjData and (ngeom, 3, 3) in mjx.Data).
     gids = xp.asarray(mc.body_geom_ids)
@@ -135,12 +138,16 @@ def forward_speed(xp, obs: Obs, slope):
     return vf
 
 
-def fallen(xp, obs: Obs, slope):
+def fallen(xp, obs: Obs, slope, mc: robot.ModelConsts):
     """True if the robot fell: any non-foot body (trunk, head, thigh, shank) touches the floor,
-    the torso is low or pitched over, a knee is near the floor, or the state is non-finite."""
+    the torso is low or pitched over, a knee is near the floor, or the state is non-finite.
+    The hip and head heights scale with the robot's leg (:data:`FALL_HIP_Z`, :data:`FALL_HEAD_Z`
+    are the shipped robot's, 0.80 m legs)."""
     bad = xp.logical_not(xp.all(xp.isfinite(
         xp.concatenate([obs.com, obs.com_vel, obs.q.reshape(-1)]))))
     touch = obs.body_clearance < BODY_TOUCH
-    low = touch | (obs.hip[1] < 0.45) | (xp.min(obs.knee_z) < 0.08) | (obs.head_z < 0.6)
+    s = mc.leg_length / _NOMINAL_LEG  # exactly 1.0 for the shipped robot
+    low = (touch | (obs.hip[1] < FALL_HIP_Z * s) | (xp.min(obs.knee_z) < FALL_KNEE_Z)
+           | (obs.head_z < FALL_HEAD_Z * s))
     pitched = xp.abs(obs.pitch) > 1.0
     return bad | low | pitched

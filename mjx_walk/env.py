@@ -149,17 +149,18 @@ class WalkEnv(Env):
       config_overrides: flattened keys to override, as Playground's ``MjxEnv`` takes them
         (``{"push.prob": 0.0, "speeds": [0.65]}``).
       base_params: the base descriptive policy (format-2 dict); default the shipped policy.
+      spec: the robot (:class:`mjx_walk.model.RobotSpec`; default the shipped one).
     """
 
     def __init__(self, config: config_dict.ConfigDict | None = None,
                  config_overrides: dict[str, Any] | None = None, *,
-                 base_params: dict | None = None):
+                 base_params: dict | None = None, spec: robot.RobotSpec | None = None):
         cfg = (config or default_config()).copy_and_resolve_references()
         cfg.lock()
         if config_overrides:
             cfg.update_from_flattened_dict(config_overrides)
         self._config = cfg
-        self.sim = rollout.Sim()
+        self.sim = rollout.Sim(spec)
         # Playground's domain-randomisation wrapper swaps this attribute for each environment's
         # model inside its vmap: every physics call below must read it, never self.sim.mx.
         self._mjx_model = self.sim.mx
@@ -338,7 +339,7 @@ class WalkEnv(Env):
     def _cost_power(self, ctrl, qd_act, v_des):
         """Positive joint power over m g v_des: the instantaneous cost of transport."""
         pw = jnp.maximum(ctrl * qd_act, 0.0).sum()
-        return pw / (self._mc.total_mass * robot.RobotSpec().gravity * jnp.maximum(v_des, 0.2))
+        return pw / (self._mc.total_mass * self._mc.gravity * jnp.maximum(v_des, 0.2))
 
     def _cost_action(self, a):
         """Mean squared residual (action units)."""
@@ -371,7 +372,7 @@ class WalkEnv(Env):
         if self._delay_on:
             info = dict(info, hist=jnp.where(keep, info["hist"], out[6]))
         o = descriptors.observe(jnp, self._mc, d)
-        fell = (descriptors.fallen(jnp, o, scn.slope) | ~finite).astype(jnp.float32)
+        fell = (descriptors.fallen(jnp, o, scn.slope, self._mc) | ~finite).astype(jnp.float32)
         v_lp = info["v_lp"] + (dt / float(self._config.speed_tau)) * (o.com_vel[0] - info["v_lp"])
         live = 1.0 - done0.astype(jnp.float32)
         terms = {
@@ -393,7 +394,8 @@ class WalkEnv(Env):
         info = dict(info, cs=cs_next, i=info["i"] + 1, v_lp=v_lp)
         if "acc" in info:
             info["acc"] = episode.record(jnp, info["acc"], obs_d, ctrl, ci, scn, t + dt, dt,
-                                         d2.qvel[3:9], diverged=~finite)
+                                         d2.qvel[3:9], self._mc,
+                                         diverged=~finite)
         done = jnp.maximum(fell, done0.astype(jnp.float32))
         return state.replace(data=d, obs=self._features(o, cs_next, info["p"], scn),
                              reward=reward, done=done, metrics=metrics, info=info)

@@ -115,18 +115,19 @@ def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float, *,
     obs = descriptors.observe(xp, mc, d, gz)
     seen = obs if noise_step is None else variation.noisy(xp, obs, scn.obs_noise, scn.seed,
                                                           noise_step)
-    ctrl, cs, info = controller.step(xp, p, cs, seen, scn.speed, scn.slope, dt, mc.total_mass)
+    ctrl, cs, info = controller.step(xp, p, cs, seen, scn.speed, scn.slope, dt, mc)
     return obs, ctrl, cs, info
 
 
 def record(xp, acc: metrics.Acc, obs, ctrl, info, scn: Scenario, t, dt: float, qd_act,
-           diverged=False):
+           mc: robot.ModelConsts, diverged=False):
     """Update the metric accumulators after one control period ending at ``t``; ``diverged``
     marks a physics step that produced a non-finite state (counted as a fall)."""
     return metrics.update(
         xp, acc, t=t, dt=dt, com_x=obs.com[0],
         v_fw=obs.com_vel[0],  # along the ground, as every speed metric
-        fell_now=descriptors.fallen(xp, obs, scn.slope) | diverged, touchdown=info.touchdown,
+        fell_now=descriptors.fallen(xp, obs, scn.slope, mc) | diverged,
+        touchdown=info.touchdown, tau_max=mc.torque_limit,
         foothold=info.foothold, ctrl=ctrl, qd_act=qd_act, stance_knee=info.stance_knee,
         flight=info.flight, push_start=xp.where(scn.push_force != 0.0, scn.push_start, 1e9),
         push_sign=xp.where(scn.push_force < 0.0, -1.0, 1.0),

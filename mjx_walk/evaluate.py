@@ -15,6 +15,7 @@ uniform draw per run from ``numpy.random.default_rng(draw_seed)`` in that order,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -254,20 +255,28 @@ def cpu_map(fn: Callable, jobs: Sequence, workers: int | None = None) -> list:
         return pool.map(fn, jobs, chunksize=1)
 
 
+@functools.lru_cache(maxsize=8)
+def sim_of(robot=None, terrain=None):
+    """The :class:`mjx_walk.rollout.Sim` of a robot spec (None: the shipped robot) and terrain,
+    built once per process (so the rollouts compiled for it are reused)."""
+    from mjx_walk import rollout
+
+    return rollout.Sim(robot, terrain=terrain)
+
+
 def run(params: dict, sweep: Sweep, *, backend: str = "mjx", policy: str = "",
         workers: int | None = None, mlp: dict | None = None, robot=None) -> list[dict]:
     """Every run of ``sweep`` with one policy (``params``: the parameter dict; ``mlp``: the
     residual network of a ``descriptive+mlp`` policy, CPU only) on ``backend`` ``mjx`` (one
     batched call) or ``cpu`` (plain MuJoCo, :func:`cpu_map` over ``workers`` processes).
-    ``robot``: a :class:`mjx_walk.model.RobotSpec` (None: the shipped robot; CPU only for now).
+    ``robot``: a :class:`mjx_walk.model.RobotSpec` (None: the shipped robot).
     Returns the runs table: one ``grid`` JSON object per run, in run order."""
     if backend == "mjx":
         if mlp is not None:
             raise ValueError("a descriptive+mlp policy runs on the cpu backend only")
-        if robot is not None:
-            raise ValueError("another robot runs on the cpu backend only")
+        sim = None if robot is None else sim_of(robot, sweep.terrain)
         return run_population({k: np.asarray(v)[None] for k, v in params.items()}, sweep,
-                              policy=policy)[0]
+                              policy=policy, sim=sim)[0]
     if backend != "cpu":
         raise ValueError(f"backend must be 'mjx' or 'cpu', got {backend!r}")
     jobs = [(params, c, sweep.duration, policy, sweep.terrain, mlp, robot)

@@ -21,7 +21,7 @@ MEAN_WINDOW_S = 5.0
 PEAK_WINDOW_S = 3.0  # push: peak speed looked for in this window after the push starts
 G = RobotSpec().gravity
 NO_PEAK = 1e3  # m/s: the peak accumulator's start value (no sample in the push window yet)
-TAU_MAX = np.array(RobotSpec().torque_limits)  # actuator limits, N m
+TAU_MAX = np.array(RobotSpec().torque_limits)  # the shipped robot's actuator limits, N m
 
 
 KNEE_MAX_DEG = 10.0  # acceptance: mean stance-knee flexion at most this (near straight)
@@ -88,8 +88,10 @@ def init(xp, com_x0, duration: float) -> Acc:
 
 
 def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, ctrl, qd_act,
-           stance_knee, flight, push_start, push_sign=1.0) -> Acc:
+           stance_knee, flight, push_start, push_sign=1.0, tau_max=TAU_MAX) -> Acc:
     """Accumulate one control period ``dt`` ending at time ``t`` (frozen once fallen).
+    ``tau_max``: the robot's actuator limits (N m, actuator order), the torque and chatter
+    terms' scale.
 
     ``push_sign``: +1 for a forward push (the peak is the largest forward speed), -1 for a
     backward one (the most negative)."""
@@ -120,14 +122,14 @@ def update(xp, acc: Acc, *, t, dt, com_x, v_fw, fell_now, touchdown, foothold, c
         window=acc.window,
         work=acc.work + xp.where(live, power * dt, 0.0),
         knee_sum=acc.knee_sum + xp.where(live, stance_knee, 0.0),
-        torque_sum=acc.torque_sum + xp.where(live, xp.mean((ctrl / TAU_MAX) ** 2), 0.0),
+        torque_sum=acc.torque_sum + xp.where(live, xp.mean((ctrl / tau_max) ** 2), 0.0),
         knee_n=acc.knee_n + xp.where(live, 1.0, 0.0),
         peak_speed=xp.where(live & in_peak, xp.maximum(acc.peak_speed, push_sign * v_fw),
                             acc.peak_speed),
         flight_time=acc.flight_time + xp.where(live & flight, dt, 0.0),
         prev_ctrl=xp.where(live, ctrl, acc.prev_ctrl),
         chatter_sum=acc.chatter_sum + xp.where(
-            live & (acc.knee_n > 0), xp.mean(((ctrl - acc.prev_ctrl) / TAU_MAX) ** 2), 0.0),
+            live & (acc.knee_n > 0), xp.mean(((ctrl - acc.prev_ctrl) / tau_max) ** 2), 0.0),
     )
 
 

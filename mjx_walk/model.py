@@ -205,6 +205,11 @@ def model_hash(spec: RobotSpec = RobotSpec()) -> str:
     return hashlib.sha256(build_mjcf(spec).encode()).hexdigest()[:16]
 
 
+# RobotSpec fields a robot file may not change: the simulation and control rate (the control
+# period and the actuation-delay steps are 4 ms throughout) and the solver (bench --levers).
+SIM_FIELDS = ("timestep", "ctrl_substeps", "iterations", "ls_iterations", "gravity")
+
+
 def spec_from_overrides(over: dict) -> RobotSpec:
     """A :class:`RobotSpec` with the field overrides of a robot file (``{"total_mass": 36.0}``):
     ValueError with one line for an unknown field, a non-number or a non-finite/non-positive
@@ -215,6 +220,10 @@ def spec_from_overrides(over: dict) -> RobotSpec:
     unknown = sorted(set(over) - set(fields))
     if unknown:
         raise ValueError(f"robot: unknown fields {unknown}")
+    fixed = sorted(set(over) & set(SIM_FIELDS))
+    if fixed:
+        raise ValueError(f"robot: {fixed} are simulation settings, not robot fields (the "
+                         "controller runs at 250 Hz on 2 ms physics steps)")
     kw = {}
     for k, v in over.items():
         base = getattr(RobotSpec(), k)
@@ -236,7 +245,10 @@ BODY_GEOMS = ("trunk", "head", "thigh_l", "shank_l", "thigh_r", "shank_r")
 
 @dataclasses.dataclass(frozen=True)
 class ModelConsts:
-    """Index and mass tables the descriptors need, read once from an ``MjModel`` (numpy)."""
+    """Index and mass tables the descriptors need, read once from an ``MjModel`` (numpy), and
+    the spec's numbers the controller uses (lengths, torque limits, gravity): every robot
+    constant the controller and descriptors see comes from here, so a ``--robot`` spec reaches
+    them all."""
 
     body_mass: np.ndarray  # (nbody,)
     total_mass: float
@@ -248,6 +260,12 @@ class ModelConsts:
     leg_length: float
     thigh_length: float
     shank_length: float
+    hat_length: float  # m, hip to the top of the trunk (the head-height fall check)
+    ankle_height: float  # m, ankle above the sole
+    toe_lever: float  # m, the toe contact ahead of the ankle
+    heel_lever: float  # m, the heel contact behind the ankle
+    torque_limit: np.ndarray  # (6,) N m, actuator order (the controller's clip)
+    gravity: float  # m/s^2
     # Every geom that is not a foot contact (trunk, head, thighs, shanks), for the fall check:
     # they do not collide with the floor, so touching it is detected geometrically.
     body_geom_ids: np.ndarray  # (n,)
@@ -276,6 +294,12 @@ def model_consts(mj_model, spec: RobotSpec = RobotSpec()) -> ModelConsts:
         leg_length=spec.leg_length,
         thigh_length=spec.thigh_length,
         shank_length=spec.shank_length,
+        hat_length=spec.hat_length,
+        ankle_height=spec.ankle_height,
+        toe_lever=spec.foot_length - spec.heel_back,
+        heel_lever=spec.heel_back,
+        torque_limit=np.asarray(spec.torque_limits, dtype=np.float64),
+        gravity=spec.gravity,
         body_geom_ids=np.array(ids := [gid(n) for n in BODY_GEOMS]),
         body_geom_half=np.array([float(mj_model.geom_size[i, 1]) if
                                  mj_model.geom_type[i] == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0

@@ -133,7 +133,7 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = Fa
                                                                 ground=ground)
                 hist2 = hist
             acc2 = episode.record(jnp, acc, obs, ctrl, info, scn, t_now + dt, dt,
-                                  d2.qvel[3:9], diverged=~finite)
+                                  d2.qvel[3:9], mc, diverged=~finite)
             keep = acc2.fell
             d_next = _freeze(keep, d, d2)
             cs_next = _select(keep, cs, cs2)
@@ -191,8 +191,8 @@ def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None 
 
 @functools.lru_cache(maxsize=4)
 def _replay_fn(duration: float, log_every: int, vary: bool = False,
-               terrain: T.Terrain | None = None):
-    sim = Sim(terrain=terrain)
+               terrain: T.Terrain | None = None, spec: robot.RobotSpec | None = None):
+    sim = Sim(spec, terrain=terrain)
     return sim, jax.jit(episode_fn(sim, duration, log_every=log_every, vary=vary))
 
 
@@ -204,10 +204,12 @@ class _Logs:
 
 
 def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5, *,
-           vary: bool = False, terrain: T.Terrain | None = None):
+           vary: bool = False, terrain: T.Terrain | None = None,
+           spec: robot.RobotSpec | None = None):
     """One scenario through MJX: (summary, acc, logs) as numpy (``vary``: apply its model and
-    sensing variations; ``terrain``: on that step terrain)."""
-    sim, fn = _replay_fn(float(duration), log_every, bool(vary), T.nonflat(terrain))
+    sensing variations; ``terrain``: on that step terrain; ``spec``: the robot, default the
+    shipped one)."""
+    sim, fn = _replay_fn(float(duration), log_every, bool(vary), T.nonflat(terrain), spec)
     q, v = sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
     p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
     s = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])

@@ -263,7 +263,7 @@ class Mp4Renderer:
             self.hist.popleft()
         t_old, s_old = self.hist[0]
         mean = (s - s_old) / (t - t_old) if t >= 1.0 and t > t_old else float("nan")
-        fell = bool(descriptors.fallen(np, obs, float(self.scn.slope)))
+        fell = bool(descriptors.fallen(np, obs, float(self.scn.slope), self.mc))
         self._overlay(ImageDraw.Draw(img, "RGBA"), t, v, mean, float(obs.com[0]), push, fell)
         return np.asarray(img.convert("RGB"))
 

@@ -7,7 +7,11 @@ import numpy as np
 import pytest
 
 from mjx_walk import controller, descriptors, episode, rollout, scenario
+from mjx_walk import model as robot
 from mjx_walk import params as P
+
+MC = robot.model_consts(robot.load_model())  # the shipped robot's constants
+LEVERS = controller.cop_levers(MC)
 
 
 def test_walks_20s_flat_cpu(runner, default_params):
@@ -42,7 +46,7 @@ def test_same_torques_numpy_and_jax(runner, default_params):
     cs, _ = episode.start(np, pc, mc, d, scn, 5.0)
     cs = cs._replace(stance=np.asarray(1), t_step=np.asarray(0.2), foot_x=obs.ankle[1, 0] - 0.05)
     dt = 0.004
-    u_np, cs_np, _ = controller.step(np, pc, cs, obs, scn.speed, scn.slope, dt, 30.0)
+    u_np, cs_np, _ = controller.step(np, pc, cs, obs, scn.speed, scn.slope, dt, MC)
 
     pj = {k: jnp.asarray(v) for k, v in default_params.items()}
     obs_j = descriptors.Obs(*[jnp.asarray(x) for x in obs])
@@ -50,7 +54,7 @@ def test_same_torques_numpy_and_jax(runner, default_params):
 
     def step_j(p, c, o):
         v, sl = jnp.asarray(1.0), jnp.deg2rad(3.0)
-        return controller.step(jnp, P.at_command(jnp, p, v, sl), c, o, v, sl, dt, 30.0)
+        return controller.step(jnp, P.at_command(jnp, p, v, sl), c, o, v, sl, dt, MC)
 
     u_j, cs_j2, _ = jax.jit(step_j)(pj, cs_j, obs_j)
     np.testing.assert_allclose(np.asarray(u_j), u_np, rtol=2e-4, atol=2e-3)
@@ -126,13 +130,13 @@ def test_posture_and_velocity_laws_alone(default_params):
                               theta_sw=np.float64(0.2), push=np.float64(0.0),
                               mid_done=np.asarray(True), back=np.asarray(False))
     fast = slow._replace(theta_dot=np.float64(3.0))
-    t_slow = controller.velocity(np, p, _obs(), legs, slow, 1.0, 0.0, 30.0)
-    t_fast = controller.velocity(np, p, _obs(), legs, fast, 1.0, 0.0, 30.0)
+    t_slow = controller.velocity(np, p, _obs(), legs, slow, 1.0, 0.0, 30.0, LEVERS)
+    t_fast = controller.velocity(np, p, _obs(), legs, fast, 1.0, 0.0, 30.0, LEVERS)
     assert t_slow > t_fast
     huge = dict(p, vel_gain=np.array([1e5, 1e5]), st_ankle_damp=np.float64(0.0),
                 foot_flat_kp=np.float64(0.0))
-    t_huge = controller.velocity(np, huge, _obs(), legs, slow, 1.0, 0.0, 30.0)
-    assert t_huge == pytest.approx(controller.COP_HEEL * 30.0 * controller.G)
+    t_huge = controller.velocity(np, huge, _obs(), legs, slow, 1.0, 0.0, 30.0, LEVERS)
+    assert t_huge == pytest.approx(0.04 * 30.0 * controller.G)  # the heel lever, 0.04 m
 
 
 def test_latency_predictor_second_order_and_off_at_zero(default_params):
@@ -163,7 +167,7 @@ def test_latency_predictor_second_order_and_off_at_zero(default_params):
                                    rtol=1e-5)
         np.testing.assert_allclose(float(ahead.pitch_vel), 0.4 + lead * 50.0, rtol=1e-5)
     pc = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
-    _, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, 30.0)
+    _, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, MC)
     np.testing.assert_array_equal(cs2.qd_prev, qd)
     assert cs2.pitch_vel_prev == 0.4
 
@@ -218,7 +222,7 @@ def test_smith_predictor_counts_the_torques_in_flight(default_params):
     for f in ("q", "qd", "pitch", "pitch_vel"):  # s = 0: the history has no effect
         np.testing.assert_array_equal(getattr(plain, f), getattr(old, f))
     pc = P.at_command(np, default_params, np.float64(1.0), np.float64(0.0))
-    ctrl, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, 30.0)
+    ctrl, cs2, _ = controller.step(np, pc, cs, obs, 1.0, 0.0, dt, MC)
     np.testing.assert_array_equal(cs2.u_hist, np.r_[np.asarray(ctrl)[None], u[:-1]])
 
 
@@ -262,17 +266,17 @@ def test_speed_trim_integrates_step_speed_error_from_the_fourth_touchdown(defaul
     off = dict(pc, speed_trim=np.array([0.0, 0.4, 0.1]))
     cs = _cs(steps=np.asarray(6), t_step=np.float64(0.25), mid_done=np.asarray(True))
     walk = _obs(contact=np.array([True, False]))
-    u0, c0, _ = controller.step(np, off, cs, walk, 1.0, 0.0, dt, 30.0)
+    u0, c0, _ = controller.step(np, off, cs, walk, 1.0, 0.0, dt, MC)
     u1, _, _ = controller.step(np, off, cs._replace(v_trim=np.float64(0.3)), walk, 1.0, 0.0,
-                               dt, 30.0)
+                               dt, MC)
     assert float(c0.v_trim) == 0.0 and float(c0.x_td) == -0.5  # no touchdown: x_td kept
     assert u1[2] != u0[2]  # stance (left) ankle: the velocity law aims at 1.3 m/s
     assert u1[1] == u0[1]  # stance knee: posture, at the command
     # at the mid-stance crossing the IP decision aims at 1.3 m/s: a faster orbit, more push-off
     cross = cs._replace(mid_done=np.asarray(False))
-    _, d0, _ = controller.step(np, off, cross, walk, 1.0, 0.0, dt, 30.0)
+    _, d0, _ = controller.step(np, off, cross, walk, 1.0, 0.0, dt, MC)
     _, d1, _ = controller.step(np, off, cross._replace(v_trim=np.float64(0.3)), walk, 1.0, 0.0,
-                               dt, 30.0)
+                               dt, MC)
     assert bool(d0.mid_done) and bool(d1.mid_done)  # the crossing happened in both
     assert d1.push > d0.push
 

@@ -58,7 +58,7 @@ def test_a_kneeling_robot_is_a_fall():
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     stand = D.observe(np, mc, d)
-    assert stand.body_clearance > D.BODY_TOUCH and not D.fallen(np, stand, 0.0)
+    assert stand.body_clearance > D.BODY_TOUCH and not D.fallen(np, stand, 0.0, mc)
     # Kneel: thighs vertical, knees bent 90 deg (shanks and feet behind, horizontal), lowered
     # until the shank capsules rest on the floor.
     d.qpos[:] = 0.0
@@ -69,6 +69,6 @@ def test_a_kneeling_robot_is_a_fall():
     mujoco.mj_forward(m, d)
     kneel = D.observe(np, mc, d)
     assert kneel.body_clearance < D.BODY_TOUCH
-    assert D.fallen(np, kneel, 0.0)
+    assert D.fallen(np, kneel, 0.0, mc)
     # the geometric test alone decides it: hip and head are high, the torso upright
     assert kneel.hip[1] > 0.3 and abs(float(kneel.pitch)) < 0.1

@@ -37,6 +37,7 @@ import numpy as np
 
 from mjx_walk import env as walk_env
 from mjx_walk import episode, policy_io, residual
+from mjx_walk import model as robot
 from mjx_walk import params as P
 from mjx_walk.optim import run_folder
 
@@ -44,6 +45,7 @@ PRESETS: dict[str, dict] = {
     # The grid of the ES campaign (10 speeds x 5 slopes), pushes, 4 s episodes: a GPU run.
     "grid": {
         "base": "shipped",
+        "robot": {},  # RobotSpec field overrides (--robot ROBOT.json)
         "env": {"episode_length": 1000, "action_repeat": 2, "speeds": list(P.SPEED_KNOTS),
                 "slopes_deg": [-10.0, -5.0, 0.0, 5.0, 10.0], "push_prob": 0.5,
                 "push_force": [20.0, 80.0], "init_noise": 0.01},
@@ -62,6 +64,7 @@ PRESETS: dict[str, dict] = {
     # to the commanded speed shows quickly.
     "quick": {
         "base": "default",
+        "robot": {},
         "env": {"episode_length": 600, "action_repeat": 16, "speeds": [0.4, 0.6],
                 "slopes_deg": [-10.0], "push_prob": 0.0, "push_force": [20.0, 60.0],
                 "init_noise": 0.01},
@@ -116,6 +119,8 @@ def validate(cfg: dict) -> dict:
         bad = set(cfg[sec]) - set(PRESETS["grid"][sec])
         if bad:
             raise ValueError(f"unknown {sec} keys {sorted(bad)}")
+    cfg.setdefault("robot", {})
+    robot.spec_from_overrides(cfg["robot"])  # ValueError with one line if it is not a robot
     e, p = cfg["env"], cfg["ppo"]
     if int(cfg["segments"]) < 1 or int(cfg["timesteps_per_segment"]) < 1:
         raise ValueError("segments and timesteps_per_segment must be >= 1")
@@ -135,14 +140,20 @@ def validate(cfg: dict) -> dict:
 
 
 
+def spec_of(cfg: dict) -> robot.RobotSpec:
+    """The robot of a config (its ``robot`` overrides on the shipped spec)."""
+    return robot.spec_from_overrides(cfg.get("robot") or {})
+
+
 def base_params(cfg: dict) -> dict[str, np.ndarray]:
-    """The base descriptive policy of a config (``base``: shipped, default or a path)."""
+    """The base descriptive policy of a config (``base``: shipped, default or a path; a path
+    must be a policy of the config's robot, the shipped policy is a warm start for any)."""
     b = cfg["base"]
     if b == "shipped":
         return policy_io.load_policy(policy_io.SHIPPED)[0]
     if b == "default":
         return P.default_params()
-    return policy_io.load_policy(b)[0]
+    return policy_io.load_policy(b, spec_of(cfg))[0]
 
 
 def env_config(cfg: dict, *, track_metrics: bool = False):
@@ -164,7 +175,8 @@ def env_config(cfg: dict, *, track_metrics: bool = False):
 def make_env(cfg: dict, base: dict | None = None, *, track_metrics: bool = False):
     """The training (or, with ``track_metrics``, evaluation) environment of a config."""
     return walk_env.WalkEnv(env_config(cfg, track_metrics=track_metrics),
-                            base_params=base if base is not None else base_params(cfg))
+                            base_params=base if base is not None else base_params(cfg),
+                            spec=spec_of(cfg))
 
 
 def network_factory(cfg: dict):
@@ -386,7 +398,8 @@ def save_mlp_policy(path: str | Path, base: dict, params: tuple, cfg: dict, meta
     w = policy_weights(params)
     arrays = residual.to_arrays(w["w"], "swish", w["mean"], w["std"],
                                 list(env_config(cfg).residual_scale))
-    policy_io.save_policy(path, base, meta, controller="descriptive+mlp", extra=arrays)
+    policy_io.save_policy(path, base, meta, controller="descriptive+mlp", extra=arrays,
+                          spec=spec_of(cfg))
 
 
 def train_ppo(out: str | Path, *, config: dict | None = None, seed: int = 0,
@@ -408,10 +421,11 @@ def train_ppo(out: str | Path, *, config: dict | None = None, seed: int = 0,
     cfg = validate(copy.deepcopy(config or default_config()))
     out = run_folder.write_config(out, cfg, seed, resume)
     if resume and (out / "base.npz").exists():
-        base = policy_io.load_policy(out / "base.npz")[0]
+        base = policy_io.load_policy(out / "base.npz", spec_of(cfg))[0]
     else:
         base = base_params(cfg)
-        policy_io.save_policy(out / "base.npz", base, {"role": "train-ppo base policy"})
+        policy_io.save_policy(out / "base.npz", base, {"role": "train-ppo base policy"},
+                              spec=spec_of(cfg))
 
     root = out / "checkpoints"
     ckpts = _checkpoints(root) if resume else []
@@ -484,7 +498,9 @@ def _ckpt_config(cfg: dict):
 
 def load_run_policy(run: str | Path) -> tuple[dict, Any]:
     """(base params, :class:`mjx_walk.residual.MLP`) of a run's ``policy.npz``."""
-    params, meta, kind = policy_io.load_policy(Path(run) / "policy.npz")
+    cfg_path = Path(run) / "config.json"  # the run's robot
+    spec = spec_of(json.loads(cfg_path.read_text())["config"]) if cfg_path.exists() else None
+    params, meta, kind = policy_io.load_policy(Path(run) / "policy.npz", spec)
     return params, residual.MLP(meta["mlp"])
 
 
