@@ -8,7 +8,7 @@ policy, whose 1.4 m/s row walked short quick steps that the 1.6 m/s row's long o
 with; the 1.4 m/s row of 2026-12-17 walks in the 1.6 m/s row's manner), 1.3 m/s at +10 deg
 (0.64 m/s, too slow, with the (h) policy, before the push-off got a slope axis and pushed harder
 uphill only, 2026-12-18 (i); 1.3 m/s at +2.5 deg, held here from 2026-12-17 to (h), walks
-0.95 m/s with (i): experiments/results/po_slope_2026-12-18/README.md; in 20 s from a walking
+0.95 m/s with (i): docs/history.md, po_slope; in 20 s from a walking
 start with (j)'s speed trim: the last test), and 0.4 m/s at -7.5 deg (0.449 m/s, 12 % fast,
 before the 0.4 m/s, -10 deg knot cell was tuned on 2026-12-17)."""
 
@@ -64,9 +64,8 @@ def test_shipped_policy_step_length_rises_with_speed_on_flat_ground(runner, ship
 
 
 def test_shipped_policy_walks_2ms_uphill_20s_from_a_perturbed_walking_start(runner, shipped):
-    """2.0 m/s at +10 deg, walking start, seed 6 (its initial-state perturbation), 20 s: accepted.
-    The (g) policy, before the 2.0 m/s, +10 deg knot cell was tuned with seeds 0-9 on
-    2026-12-17 (``experiments/results/cell_tune/v2.0_s10_g/``), fell here at 18.6 s."""
+    """2.0 m/s at +10 deg, walking start, seed 6 (its initial-state perturbation), 20 s: accepted
+    (the grid's hardest corner from a perturbed start; an earlier policy fell here at 18.6 s)."""
     r, _ = cpu.replay_json(runner, shipped, scenario.make(2.0, 10.0, None, "walking", 6), 20.0,
                            policy="shipped")
     assert metrics.acceptance(r), {k: r[k] for k in (
@@ -78,7 +77,7 @@ def test_speed_trim_brings_1_3ms_at_2_5deg_to_speed(runner, shipped):
     trim (controller_version 7, on the level-ground column: gain 0.15 here) walks it within
     10 %; the same policy with the trim off walks 0.97 m/s, as (i) did (25 % slow: the gait
     between the 1.2 and 1.4 m/s knots settles slow, and only the foot placement aimed above the
-    command lifts it; experiments/results/speed_trim_2026-12-18/README.md)."""
+    command lifts it; docs/history.md, speed_trim)."""
     scn = scenario.make(1.3, 2.5, None, "walking", 0)
     on, _ = cpu.replay_json(runner, shipped, scn, 20.0, policy="shipped")
     trim = shipped["speed_trim"].copy()

@@ -108,3 +108,53 @@ def test_bad_tune_configs_exit_2(tmp_path, capsys):
         f.write_text(json.dumps(cfg))
         assert cli.main(["tune", "--config", str(f), "--out", str(tmp_path / "o")]) == 2
     assert "--config" in capsys.readouterr().err
+
+
+def test_ip_tables_stage_learns_per_slope_knot_for_the_robots_ip(tmp_path, monkeypatch):
+    """The ip_tables stage: one train-ip run per slope knot around the policy's own gait there,
+    on the IP of the robot's leg and mass; its tables (RL or DP) become the policy's slope axis
+    (ip_mode 1); knots already trained are not retrained, and a spent budget stops before one.
+    train-ip itself (PPO vs the DP optimum) is tested in test_ip_rl; here it is replaced by a
+    stand-in that writes what train-ip writes."""
+    from types import SimpleNamespace
+
+    from mjx_walk import params as P
+    from mjx_walk.optim import ip_rl
+
+    calls = []
+
+    def fake_train_ip(run, *, config, seed, resume, progress):
+        run.mkdir(parents=True, exist_ok=True)
+        s = config["target_gait"]["slope_deg"]
+        k = len(calls)
+        calls.append(config)
+        np.savez(run / "ip_tables.npz", theta_table=np.full(P.IP_TABLE_SHAPE_V2, 0.1 + k),
+                 push_table=np.full(P.IP_TABLE_SHAPE_V2, 1.0 + k),
+                 dp_theta_table=np.full(P.IP_TABLE_SHAPE_V2, 0.5 + k),
+                 dp_push_table=np.full(P.IP_TABLE_SHAPE_V2, 5.0 + k), slope_deg=np.float64(s))
+        (run / "report.json").write_text(json.dumps({"ratio": 0.95, "env_steps": 1000}))
+
+    monkeypatch.setattr(ip_rl, "train_ip", fake_train_ip)
+    heavy = model.spec_from_overrides({"total_mass": 36.0})
+    ctx = tune.Context(tune.resolve_config("quick"), tmp_path, sim=SimpleNamespace(spec=heavy),
+                       progress=False)
+    params = P.default_params()
+    st = {"name": "ip", "kind": "ip_tables", "quick": True, "ip_rl": {"segments": 2}}
+    # a budget already spent: nothing trained, the stage not finished
+    assert not tune.stage_ip_tables(ctx, params, st, tmp_path / "ip", 0.0).finished and not calls
+    res = tune.stage_ip_tables(ctx, params, st, tmp_path / "ip", None)
+    assert res.finished and len(calls) == P.NS
+    assert [c["target_gait"]["slope_deg"] for c in calls] == list(P.SLOPE_KNOTS_DEG)
+    for c in calls:
+        assert c["ip"]["leg"] == heavy.ip_leg_length and c["ip"]["mass"] == 36.0
+        assert c["segments"] == 2  # the stage's train-ip overrides
+        np.testing.assert_array_equal(c["target_gait"]["step_angle"], params["step_angle"])
+    out = res.params
+    assert float(out["ip_mode"]) == 1.0 and out["ip_theta_table"].shape == P.IP_TABLE_SHAPE
+    for j in range(P.NS):  # knot j's RL table on slope axis j
+        np.testing.assert_array_equal(out["ip_theta_table"][:, j, :], 0.1 + j)
+        np.testing.assert_array_equal(out["ip_push_table"][:, j, :], 1.0 + j)
+    assert res.info["rl_over_dp_return"] == [0.95] * P.NS
+    dp = tune.stage_ip_tables(ctx, params, dict(st, method="dp"), tmp_path / "ip", None)
+    assert len(calls) == P.NS  # trained once: the runs are read back
+    np.testing.assert_array_equal(dp.params["ip_theta_table"][:, 2, :], 0.5 + 2)

@@ -330,7 +330,8 @@ def robot_gain(policy: dict, vdes: np.ndarray) -> np.ndarray:
 
 
 def robot_tables(
-    policy_fn, robot_policy: dict, *, blend: bool = True, slope: float = 0.0
+    policy_fn, robot_policy: dict, *, blend: bool = True, slope: float = 0.0,
+    g: float = ip.G, leg: float = IP_LEG, mass: float = MASS
 ) -> tuple[np.ndarray, np.ndarray]:
     """An IP policy as the controller's foot-placement tables for ``robot_policy`` on one slope.
 
@@ -339,7 +340,7 @@ def robot_tables(
     ``blend`` each row applies the policy's ``fp_gain`` of its correction to the target gait on
     ``slope`` (rad; ``ip_policy.blend``), as the controller's analytic search is applied: the IP
     model lacks the stance ankle's velocity control, which on the robot does the rest of the
-    correction.
+    correction. ``g``, ``leg``, ``mass``: the IP (the robot's, :attr:`RobotSpec.ip_leg_length`).
 
     Returns:
       ``(theta_table, push_table)``, shape ``params.IP_TABLE_SHAPE_V2`` (rad, N s): one slope's
@@ -349,12 +350,12 @@ def robot_tables(
     if not blend:
         return th, pu
     v = ip_policy.IP_TABLE_VDES
-    target = robot_target(robot_policy, v, slope)
+    target = robot_target(robot_policy, v, slope, g=g, leg=leg, mass=mass)
     return ip_policy.blend(th, pu, target, robot_gain(robot_policy, v))
 
 
 def robot_tables_by_slope(
-    policy_fns, robot_policy: dict, *, blend: bool = True
+    policy_fns, robot_policy: dict, *, blend: bool = True, **ip_kw
 ) -> tuple[np.ndarray, np.ndarray]:
     """A policy's foot-placement tables with their slope axis: ``robot_tables`` of
     ``policy_fns[j]`` (e.g. the DP around ``robot_target`` on that slope) on each slope knot
@@ -366,6 +367,6 @@ def robot_tables_by_slope(
     Returns:
       ``(theta_table, push_table)``, shape ``params.IP_TABLE_SHAPE`` (rad, N s).
     """
-    pairs = [robot_tables(fn, robot_policy, blend=blend, slope=float(np.deg2rad(s)))
+    pairs = [robot_tables(fn, robot_policy, blend=blend, slope=float(np.deg2rad(s)), **ip_kw)
              for fn, s in zip(policy_fns, P.SLOPE_KNOTS_DEG, strict=True)]
     return P.ip_tables_by_slope([q[0] for q in pairs]), P.ip_tables_by_slope([q[1] for q in pairs])

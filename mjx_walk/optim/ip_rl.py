@@ -626,7 +626,8 @@ def train_ip(
     for name, fn in (("", rl), ("dp_", dp_fn)):
         th_raw, pu_raw = ip_policy.tabulate(fn)
         th_c, pu_c = (ip_dp.robot_tables(fn, robot,
-                                         slope=np.deg2rad(cfg["target_gait"]["slope_deg"]))
+                                         slope=np.deg2rad(cfg["target_gait"]["slope_deg"]),
+                                         **cfg["ip"])
                       if blend else (th_raw, pu_raw))
         tables.update({f"raw_{name}theta_table": th_raw, f"raw_{name}push_table": pu_raw,
                        f"{name}theta_table": th_c, f"{name}push_table": pu_c})

@@ -14,6 +14,9 @@ Each stage is a library function ``(ctx, params, stage, folder, budget_s) -> Sta
   ``regions: "speed"``) on the tune grid, resumable mid-stage.
 * ``knot_es``: the score sweep's missed runs, mapped to the slope knots that move their cells;
   one CMA-ES per knot with the most misses (``regions: "knot"``), resumable mid-stage.
+* ``ip_tables``: the IP foot-placement tables learned by PPO on the IP MDP around the policy's
+  own nominal gait on each slope knot (the exact DP of the same MDP beside it), for this
+  robot's leg and mass; the controller reads them (``ip_mode`` 1).
 * ``validate``: the grid of interface.md's acceptance (cells x starts x seeds) and fresh runs
   between the knots (:func:`mjx_walk.evaluate.heldout`); writes ``validation.json``.
 
@@ -28,7 +31,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import itertools
 import json
 import time
@@ -81,6 +83,11 @@ PRESETS: dict[str, dict] = {
              "es": {"base": "grid", "popsize": 16, "generations": 25, "sigma": 0.3, "seeds": 8,
                     "push_force": [0.0], "start": ["walking", "rest"], "duration": 10.0,
                     "first_seed": 2000}},
+            # The paper's learned foot placement: PPO on the IP MDP around the tuned gait on
+            # each slope knot (train-ip's quick sizes, half its segments); kept only if the
+            # score sweep accepts no fewer runs than with the analytic search.
+            {"name": "ip_tables", "kind": "ip_tables", "method": "rl", "quick": True,
+             "ip_rl": {"segments": 4}},
             {"name": "validate", "kind": "validate",
              "grid": {"starts": ["rest", "walking"], "seeds": 3, "duration": 20.0},
              "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
@@ -105,7 +112,7 @@ PRESETS: dict[str, dict] = {
 }
 STAGE_KEYS = {"knot_sweep": {"values", "mode", "starts", "seeds", "duration", "chunk_knots"},
               "es": {"es"}, "knot_es": {"es", "max_knots", "sweep"},
-              "validate": {"grid", "heldout"}}
+              "ip_tables": {"method", "quick", "ip_rl"}, "validate": {"grid", "heldout"}}
 
 
 def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
@@ -207,13 +214,7 @@ def run_population(params_list: list[dict], sweep: evaluate.Sweep, sim) -> list[
     return evaluate.run_population(pop, sweep, sim=sim)
 
 
-@functools.cache
-def sim_of(spec):
-    """The :class:`mjx_walk.rollout.Sim` of a robot spec, built once per process (so its
-    compiled rollouts are reused by later tune calls)."""
-    from mjx_walk import rollout
-
-    return rollout.Sim(spec)
+sim_of = evaluate.sim_of  # the robot's Sim, built once per process
 
 
 def _device() -> str:
@@ -452,8 +453,55 @@ def stage_validate(ctx: Context, params: dict, st: dict, folder: Path,
         "base_heldout": report["base"]["heldout"]["accepted"]})
 
 
+def stage_ip_tables(ctx: Context, params: dict, st: dict, folder: Path,
+                    budget_s: float | None) -> StageResult:
+    """The paper's learned foot placement: on each slope knot, PPO on the IP MDP around the
+    policy's own nominal gait there (:func:`mjx_walk.optim.ip_rl.train_ip` with a target gait;
+    the IP of this robot's leg and mass), with the exact DP optimum of the same MDP beside it;
+    the controller then reads the tables (``ip_mode`` 1, the slope axis blended to the command).
+    ``method``: ``rl`` (the learned tables, default) or ``dp`` (the DP optimum); ``quick``: the
+    train-ip quick sizes; ``ip_rl``: overrides of the train-ip config. One run folder per knot
+    (``slope<deg>/``): a stage stopped between knots resumes; a knot's run is one chunk."""
+    from mjx_walk import ip_policy
+    from mjx_walk.optim import ip_rl
+
+    spec = ctx.sim.spec
+    t0 = time.perf_counter()
+    paths, reports = [], []
+    for s in P.SLOPE_KNOTS_DEG:
+        run = folder / f"slope{s:+g}"
+        if not (run / "report.json").exists():
+            if budget_s is not None and time.perf_counter() - t0 >= budget_s:
+                return StageResult(params, False)
+            cfg = run_folder.merge(ip_rl.default_config(quick=bool(st.get("quick", False))),
+                                   st.get("ip_rl", {}))
+            cfg["ip"] = {"g": spec.gravity, "leg": spec.ip_leg_length, "mass": spec.total_mass}
+            cfg["target_gait"] = {"source": "mjx-walk tune", "slope_deg": float(s), "blend": True,
+                                  "step_angle": np.asarray(params["step_angle"]).tolist(),
+                                  "fp_gain": np.asarray(params["fp_gain"]).tolist()}
+            ip_rl.train_ip(run, config=cfg, seed=ctx.seed, resume=(run / "config.json").exists(),
+                           progress=ctx.progress)
+        paths.append(run / "ip_tables.npz")
+        reports.append(json.loads((run / "report.json").read_text()))
+    method = st.get("method", "rl")
+    if method == "rl":
+        th, pu = ip_policy.read_tables(paths)
+    else:
+        pairs = []
+        for path in paths:
+            with np.load(path, allow_pickle=False) as z:
+                pairs.append((np.asarray(z["dp_theta_table"]), np.asarray(z["dp_push_table"])))
+        th = P.ip_tables_by_slope([a for a, _ in pairs])
+        pu = P.ip_tables_by_slope([b for _, b in pairs])
+    out = dict(params, ip_mode=np.array(1.0), ip_theta_table=th, ip_push_table=pu)
+    info = {"method": method, "rl_over_dp_return": [round(r["ratio"], 4) for r in reports],
+            "ip_env_steps": int(sum(r["env_steps"] for r in reports))}
+    return StageResult(out, True, 0, info)
+
+
 STAGE_KINDS: dict[str, Callable] = {"knot_sweep": stage_knot_sweep, "es": stage_es,
-                                    "knot_es": stage_knot_es, "validate": stage_validate}
+                                    "knot_es": stage_knot_es, "ip_tables": stage_ip_tables,
+                                    "validate": stage_validate}
 
 
 # ---- the driver ----------------------------------------------------------------------------------
