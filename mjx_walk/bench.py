@@ -1,4 +1,5 @@
-"""Throughput of the closed-loop descriptive-controller rollout (``mjx-walk bench``).
+"""Throughput of the closed-loop descriptive-controller rollout (``mjx-walk bench``), each
+batch size beside MJX physics alone on recorded walking states (``mjx_physics_only``).
 
 Each measurement is one JSON-ready dict: batch size, physics steps per second (environments x
 physics steps / wall time of a compiled call), compile time, device and peak device memory.
@@ -76,6 +77,93 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
     return rec
 
 
+def recorded_walk(duration: float, spec: robot.RobotSpec | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States of a walk to run the physics alone from: the shipped policy (the hand-set one on
+    another robot) walking at 0.65 m/s on the level from a walking start, ``duration`` s in
+    plain MuJoCo; the torques that acted, replayed open loop from the same start (the same
+    trajectory), give ``(qpos, qvel, ctrl)`` before each control step, ``(T, nq)``, ``(T, nv)``,
+    ``(T, nu)``."""
+    import mujoco
+
+    from mjx_walk import cpu, episode, policy_io
+    from mjx_walk.arrays import fnp, scalars
+
+    runner = cpu.Runner(spec)
+    params = (policy_io.load_policy(policy_io.SHIPPED)[0] if spec is None
+              else P.default_params())
+    scn = scenario.make(0.65, 0.0, None, "walking")
+    _, _, tr = runner.run(params, scn, duration, trace=True)
+    m, d, mc = runner.m, runner.d, runner.mc
+    sc = scenario.Scenario(**scalars(scn._asdict()))
+    f = np.array(episode.external_forces(fnp, mc, sc, None, on=np.bool_(False)))
+    mujoco.mj_resetData(m, d)
+    d.qpos[:], d.qvel[:] = episode.initial_state(sc, runner.spec)
+    mujoco.mj_forward(m, d)
+    qs, vs = [], []
+    for u in tr.applied:
+        qs.append(d.qpos.copy())
+        vs.append(d.qvel.copy())
+        d.ctrl[:] = u
+        d.xfrc_applied[:] = f
+        mujoco.mj_step(m, d, episode.CTRL_SUBSTEPS)
+    return np.asarray(qs), np.asarray(vs), np.asarray(tr.applied)
+
+
+def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec | None = None,
+                            repeats: int = 2) -> dict:
+    """The fair reference of a closed-loop row: MJX physics alone (``mjx.step`` x
+    ``ctrl_substeps`` per control step, ``duration`` s of control steps scanned, batched like
+    the closed loop) from states of a recorded walk (:func:`recorded_walk`, environment b
+    starting at its state b mod T), each environment replaying the walk's torques from there
+    open loop: no controller, no descriptors, no metrics."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from mjx_walk import episode, rollout
+
+    sim = rollout.Sim(spec)
+    qs, vs, us = recorded_walk(max(duration, 1.0), spec)
+    n_rec = len(us)
+    n = int(round(duration / (float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS)))
+    start = np.arange(batch) % n_rec
+    mx = sim.mx
+    u_all = jnp.asarray(us, jnp.float32)
+
+    def one(q, v, i0):
+        d = mjx.forward(mx, mjx.make_data(mx).replace(qpos=q, qvel=v))
+
+        def body(d, k):
+            d = d.replace(ctrl=u_all[(i0 + k) % n_rec])
+            for _ in range(episode.CTRL_SUBSTEPS):
+                d = mjx.step(mx, d)
+            return d, None
+
+        d, _ = jax.lax.scan(body, d, jnp.arange(n))
+        return d.qpos
+
+    fn = jax.jit(jax.vmap(one))
+    args = (jnp.asarray(qs[start], jnp.float32), jnp.asarray(vs[start], jnp.float32),
+            jnp.asarray(start, jnp.int32))
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    steps = n * episode.CTRL_SUBSTEPS
+    rec = {"name": "mjx_physics_only", "batch": batch, "physics_steps": steps,
+           "physics_steps_per_s": batch * steps / best, "wall_s": best, "compile_s": compile_s,
+           "finite_fraction": float(np.mean(np.isfinite(np.asarray(out)).all(axis=-1))),
+           "model_hash": robot.model_hash(spec or robot.RobotSpec())}
+    rec.update(_device_info())
+    return rec
+
+
 def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None) -> dict:
     """The plain-MuJoCo CPU runner (numpy controller), one thread, one episode (1 m/s, level,
     walking start), beside raw ``mj_step`` of the same model on the same trajectory: the
@@ -134,12 +222,19 @@ def _mj_step_replay(runner, params: dict, scn, duration: float) -> float:
 def run(sizes: list[int], duration: float, *, peers: bool = False,
         cpu_runner: bool = False, levers: bool = False,
         peer_sizes: list[int] | None = None, lever_size: int | None = None,
-        spec: robot.RobotSpec | None = None) -> Iterator[dict]:
+        spec: robot.RobotSpec | None = None, physics: bool = True) -> Iterator[dict]:
     """Yield one measurement dict per batch size (and per peer / lever when asked);
-    ``spec``: the robot (``--robot``; default the shipped one)."""
+    ``physics``: after each closed-loop row its physics-only reference
+    (:func:`physics_only_throughput`, with ``closed_loop_ratio``); ``spec``: the robot
+    (``--robot``; default the shipped one)."""
     base = spec or robot.RobotSpec()
     for b in sizes:
-        yield rollout_throughput(b, duration, spec)
+        closed = rollout_throughput(b, duration, spec)
+        yield closed
+        if physics:
+            ref = physics_only_throughput(b, duration, spec)
+            ref["closed_loop_ratio"] = closed["physics_steps_per_s"] / ref["physics_steps_per_s"]
+            yield ref
     if levers:
         b = lever_size or max(sizes)
         for it, ls in ((1, 4), (2, 4), (4, 8), (8, 16)):

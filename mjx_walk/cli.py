@@ -687,7 +687,7 @@ def cmd_bench(a) -> int:
     spec = _robot_spec(a)
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
                          levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch,
-                         spec=spec):
+                         spec=spec, physics=not a.no_physics):
         print(json.dumps(rec), flush=True)
     return 0
 
@@ -824,7 +824,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("tune", help="the whole chain from a base policy to a grid policy")
     p.add_argument("--out", required=True)
-    p.add_argument("--config", default=None, help="preset name (paper, quick) or JSON file")
+    p.add_argument("--config", default=None, help="preset name (paper, cpu, quick) or JSON file")
     _robot_flag(p)
     p.add_argument("--base", default="defaults",
                    help="policy .npz to start from, or 'defaults' (the hand-set parameters)")
@@ -852,6 +852,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds per episode")
     p.add_argument("--peers", action="store_true", help="also mujoco.rollout and Brax walker2d")
     p.add_argument("--cpu-runner", action="store_true", help="also the CPU runner, one thread")
+    p.add_argument("--no-physics", dest="no_physics", action="store_true",
+                   help="skip the physics-only row beside each closed-loop batch")
     p.add_argument("--levers", action="store_true", help="also solver-iteration variants")
     p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
     p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")

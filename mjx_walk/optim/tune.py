@@ -93,6 +93,28 @@ PRESETS: dict[str, dict] = {
              "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
         ],
     },
+    # The paper's grid where no GPU can be had: the same chain, smaller (walking starts, 6 s
+    # runs, coarser sweeps, a short knot ES), about half an hour on a 2-core CPU.
+    "cpu": {
+        "grid": PAPER_GRID,
+        "score": {"starts": ["walking"], "seeds": 1, "duration": 6.0},
+        "stages": [
+            {"name": "sweep_gait", "kind": "knot_sweep",
+             "values": {"step_angle": [0.15, 0.25, 0.35], "sw_knee": [0.15, 0.45],
+                        "st_knee": [0.05]},
+             "starts": ["walking"], "seeds": 1, "duration": 6.0},
+            {"name": "sweep_trim", "kind": "knot_sweep", "mode": "add",
+             "values": {"torso": [0.0, 0.1], "vel_bias": [-10.0, 0.0, 10.0]},
+             "starts": ["walking"], "seeds": 1, "duration": 6.0},
+            {"name": "knots", "kind": "knot_es", "max_knots": 6,
+             "es": {"base": "grid", "popsize": 8, "generations": 8, "sigma": 0.4, "seeds": 2,
+                    "push_force": [0.0], "start": ["walking"], "duration": 6.0,
+                    "first_seed": 1000}},
+            {"name": "validate", "kind": "validate",
+             "grid": {"starts": ["rest", "walking"], "seeds": 1, "duration": 10.0},
+             "heldout": {"runs": 100, "seed": 7, "duration": 10.0}},
+        ],
+    },
     # A few minutes on a 2-core CPU: 2 speeds x 1 slope, a gait sweep, then validation (its
     # fresh runs near the 0.6 m/s cell: the knots between 0.6 and 1.2 m/s are not tuned here).
     "quick": {
