@@ -84,10 +84,10 @@ PRESETS: dict[str, dict] = {
                     "push_force": [0.0], "start": ["walking", "rest"], "duration": 10.0,
                     "first_seed": 2000}},
             # The paper's learned foot placement: PPO on the IP MDP around the tuned gait on
-            # each slope knot (train-ip's quick sizes, half its segments); kept only if the
-            # score sweep accepts no fewer runs than with the analytic search.
-            {"name": "ip_tables", "kind": "ip_tables", "method": "rl", "quick": True,
-             "ip_rl": {"segments": 4}},
+            # each slope knot (train-ip's quick sizes: 2.4 M IP steps, 0.96 of the DP optimum's
+            # return when measured; 2 segments reached 0.68); kept only if the score sweep
+            # accepts no fewer runs than with the analytic search.
+            {"name": "ip_tables", "kind": "ip_tables", "method": "rl", "quick": True},
             {"name": "validate", "kind": "validate",
              "grid": {"starts": ["rest", "walking"], "seeds": 3, "duration": 20.0},
              "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
