@@ -15,20 +15,21 @@ its own and tuning one speed cannot spoil another.
   controller_version 5; the speed trim ``speed_trim``, controller_version 7): a ``sched``
   entry with a slope axis, shape ``(NV, NS) + shape`` over speed x slope knots, bilinear like a
   ``table`` but written as the level-ground column plus slope-weighted differences to it
-  (:func:`slope_sched_value`), so that a value constant over slopes (a converted version-4 file,
-  :func:`from_version4`) gives the old scheduled value bit for bit on any slope.
+  (:func:`slope_sched_value`), so that a value constant over slopes (a file older than the axis,
+  :func:`conform`) gives the old scheduled value bit for bit on any slope.
 * ``ip_table`` entries (the learned IP foot-placement tables ``ip_theta_table``,
   ``ip_push_table``): shape :data:`IP_TABLE_SHAPE` = (v_des grid, slope knots, omega grid);
   :func:`at_command` blends the slope axis with the same tent weights in slope as the ``table``
   entries, so the controller reads a (v_des, omega) table of :mod:`mjx_walk.ip_policy`. Not
-  searched by ES. Version-2 files (no slope axis) load with the table on every slope knot
-  (:func:`from_version2`).
+  searched by ES. Files without the slope axis load with the table on every slope knot
+  (:func:`conform`).
 * ``fixed`` entries (mode switches) travel with the policy but are not searched.
 
 The speed knots are the paper's grid speeds, so on a grid speed only that knot's parameters act:
 the regional ES of :mod:`mjx_walk.optim.es` tunes each speed row independently and the pieces
-combine exactly. Format-1 files (policies linear in ``[1, v, sigma, v^2, v sigma]``) still load:
-:func:`from_legacy` samples them at the knots (exact on the knots, interpolated between).
+combine exactly. What a policy file means is the schema of each parameter (:class:`Entry`:
+its shape, and ``absent``, what a file without it means), applied by :func:`conform`; there are
+no per-version converters.
 """
 
 from __future__ import annotations
@@ -149,8 +150,10 @@ class Entry:
     ``kind``: ``table`` (NV, NS) over speed x slope knots, ``sched`` (NV,) + shape over speed
     knots, ``slope_sched`` (NV, NS) + shape over speed x slope knots, ``ip_table``
     (:data:`IP_TABLE_SHAPE`, slope-blended, not searched), ``fixed`` (not searched by ES).
-    ``legacy``: the format-1 default (polynomial coefficients for tables, the scalar for sched
-    entries, one (v_des, omega) table for ip tables), from which the default is built.
+    ``legacy``: the polynomial coefficients (tables), the scalar (sched entries) or the one
+    (v_des, omega) table (ip tables) the default is built from. ``absent``: the value a policy
+    file without this parameter means (a file older than it; broadcast over the knots like
+    ``low``), None if every file must hold it (:func:`conform`).
     """
 
     legacy: tuple | float
@@ -158,6 +161,7 @@ class Entry:
     high: tuple | float
     kind: str = "sched"
     doc: str = ""
+    absent: tuple | float | None = None  # what a file without it means (None: required)
 
     @property
     def tunable(self) -> bool:
@@ -209,7 +213,8 @@ SPEC: dict[str, Entry] = {
     "fp_kv": Entry(0.12, -0.2, 0.6, doc="continuous swing-target feedback on CoM speed, rad/(m/s)"),
     "back_step": Entry(1.0, 0.0, 1.0, "fixed",
                        doc="1: step back behind the capture point when the IP falls back "
-                           "(controller_version 4); 0: no back step (older files)"),
+                           "(controller_version 4); 0: no back step (older files)",
+                       absent=0.0),
     "ip_mode": Entry(0.0, 0.0, 1.0, "fixed", doc="0 analytic IP policy, 1 learned table"),
     "ip_theta_table": Entry(np.full(IP_TABLE_SHAPE_V2, 0.25).tolist(), 0.0, 0.8, "ip_table",
                             doc="learned IP policy theta_sw(v_des, slope, omega), rad"),
@@ -237,84 +242,52 @@ SPEC: dict[str, Entry] = {
     "pred_lead": Entry(0.0, 0.0, 0.012,
                        doc="the joint loops see the joint angles, rates and torso pitch predicted "
                            "this far ahead (s), from their rates and last-period accelerations; "
-                           "0 = as measured (files before version 6)"),
+                           "0 = as measured (files before version 6)",
+                       absent=0.0),
     "pred_smith": Entry(0.0, 0.0, 1.5,
                         doc="the latency predictor also counts the torques commanded and not yet "
                             "acting, times this (a Smith predictor over round(pred_lead / 4 ms) "
-                            "periods; controller_version 8); 0 = off (files before version 8)"),
+                            "periods; controller_version 8); 0 = off (files before version 8)",
+                        absent=0.0),
     # --- speed trim (controller_version 7) ----------------------------------------------------
     "speed_trim": Entry((0.0, 0.4, 0.1), (0.0, 0.0, 0.02), (0.6, 0.6, 0.5), "slope_sched",
                         doc="[gain, max, err_max] over speed x slope: at each touchdown past the "
                             "start the command the IP layer aims at moves by gain x (command - "
                             "step speed, clipped to +-err_max m/s), m/s per m/s, held within "
-                            "+-max (m/s); gain 0 = off (files before version 7)"),
+                            "+-max (m/s); gain 0 = off (files before version 7)",
+                        absent=(0.0, 0.4, 0.1)),
 }
 
 NAMES: tuple[str, ...] = tuple(SPEC)
 TUNABLE: tuple[str, ...] = tuple(k for k, e in SPEC.items() if e.tunable)
 
 
-def from_legacy(old: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A format-2 parameter dict from a format-1 one (polynomial policies, scalar gains)."""
-    return {k: from_legacy_value(SPEC[k], old[k]) if k in SPEC else np.asarray(old[k])
-            for k in old}
-
-
-def from_version2(old: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A version-3 parameter dict from a version-2 one: the ``ip_table`` entries of shape
-    :data:`IP_TABLE_SHAPE_V2` (no slope axis) repeated on every slope knot, the rest as is (same
-    behaviour: :func:`ip_table_value` of a slope-constant table is that table)."""
-    return {k: ip_tables_by_slope([old[k]] * NS)
-            if k in SPEC and SPEC[k].kind == "ip_table" and np.shape(old[k]) == IP_TABLE_SHAPE_V2
-            else old[k] for k in old}
-
-
-def from_version4(old: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A version-5 parameter dict from a version 2-4 one: the ``slope_sched`` entries of shape
-    ``(NV,) + shape`` (no slope axis) repeated on every slope knot, the rest as is (same
-    behaviour: :func:`slope_sched_value` of a slope-constant entry is the scheduled value)."""
+def conform(data: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """A policy file's parameters in this code's shapes, by the schema (:class:`Entry`), not by
+    file version: a parameter the file lacks takes its ``absent`` value (what a file older than
+    it means: the feature off, its behaviour unchanged), and an entry with a slope axis
+    (``ip_table``, ``slope_sched``) stored without it (a file older than the axis) holds that
+    value on every slope knot (the same behaviour, bit for bit: the slope blend of a
+    slope-constant entry is that entry). Returns ``(params, names filled or broadcast)``;
+    anything else wrong is left to :func:`check`."""
     sh = shapes()
-    out = dict(old)
+    out = dict(data)
+    changed = []
     for k, e in SPEC.items():
-        if e.kind == "slope_sched" and k in old and np.ndim(old[k]) == len(sh[k]) - 1:
-            a = np.asarray(old[k], dtype=np.float64)
+        if k not in out:
+            if e.absent is not None:
+                out[k] = np.broadcast_to(_knotwise(e, e.absent), sh[k]).astype(np.float64)
+                changed.append(k)
+            continue
+        try:
+            a = np.asarray(out[k], dtype=np.float64)
+        except (TypeError, ValueError):
+            continue  # not numbers: check() says so
+        if (e.kind in ("ip_table", "slope_sched") and a.shape != sh[k]
+                and a.shape == sh[k][:1] + sh[k][2:]):
             out[k] = np.repeat(a[:, None], NS, axis=1)
-    return out
-
-
-def from_version5(old: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A version-6 parameter dict from an older one (converted to version 5 first): the
-    latency predictor ``pred_lead`` off (0 at every speed knot), so it behaves bit for bit as
-    before."""
-    out = dict(old)
-    out.setdefault("pred_lead", np.zeros(shapes()["pred_lead"]))
-    return out
-
-
-def from_version6(old: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A version-7 parameter dict from an older one (converted to version 6 first): the speed
-    trim ``speed_trim`` off (gain 0 at every speed x slope knot), so it behaves bit for bit as
-    before."""
-    out = dict(old)
-    if "speed_trim" not in out:
-        trim = np.zeros(shapes()["speed_trim"])
-        trim[..., 1:] = SPEC["speed_trim"].legacy[1:]
-        out["speed_trim"] = trim
-    return out
-
-
-def from_version7(old: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A version-8 parameter dict from an older one (converted to version 7 first): the Smith
-    term of the latency predictor ``pred_smith`` off (0 at every speed knot), so it behaves bit
-    for bit as before."""
-    out = dict(old)
-    out.setdefault("pred_smith", np.zeros(shapes()["pred_smith"]))
-    return out
-
-
-def legacy_shapes() -> dict[str, tuple[int, ...]]:
-    """Shapes of the format-1 entries."""
-    return {k: np.shape(e.legacy) if e.kind != "table" else (5,) for k, e in SPEC.items()}
+            changed.append(k)
+    return out, changed
 
 
 def region_mask(name: str, knot: int) -> np.ndarray:

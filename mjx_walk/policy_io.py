@@ -2,30 +2,14 @@
 validate.
 
 The container is interface.md's (``format``, ``controller``, named parameter arrays,
-``meta_json``); what the parameters mean is pinned by ``meta_json``'s ``controller_version``.
-Version 2 (local control): posture policies are tables over speed x slope knots and gains are
-scheduled over speed (:mod:`mjx_walk.params`). Version-1 files (policies linear in
-``[1, v, sigma, v^2, v sigma]``, scalar gains) still load: they are sampled at the knots
-(:func:`mjx_walk.params.from_legacy`), exact on the knots and interpolated between them.
-Version 3: the learned IP foot-placement tables have a slope axis (v_des x slope knots x omega,
-:data:`mjx_walk.params.IP_TABLE_SHAPE`); version-2 files (and version-1 files, converted) load
-with their (v_des, omega) tables repeated on every slope knot
-(:func:`mjx_walk.params.from_version2`: the same behaviour), and say so in
-``meta["converted_from"]``.
-Version 5: the push-off gain and phase ``po_gain``, ``po_phase`` have a slope axis (speed x
-slope knots, kind ``slope_sched`` of :mod:`mjx_walk.params`), so uphill cells can push off
-harder than level ground; files of versions 1-4 load with their per-speed values on every
-slope knot
-(:func:`mjx_walk.params.from_version4`: the same behaviour, bit for bit).
-Version 6: an actuation-latency predictor (``pred_lead``, per speed knot: the joint loops see
-the joint state predicted that far ahead); files of versions 1-5 load with it off
-(:func:`mjx_walk.params.from_version5`: the same behaviour, bit for bit).
-Version 7: a speed trim (``speed_trim``, over speed x slope knots: an integral of the step
-speed's error on the command the IP layer aims at); files of versions 1-6 load with it off
-(:func:`mjx_walk.params.from_version6`: the same behaviour, bit for bit).
-Version 8: the Smith term of the latency predictor (``pred_smith``, per speed knot: the
-prediction also counts the torques commanded and not yet acting); files of versions 1-7 load
-with it off (:func:`mjx_walk.params.from_version7`: the same behaviour, bit for bit).
+``meta_json``); ``meta_json``'s ``controller_version`` says which controller wrote it. What the
+parameters mean comes from their schema (:func:`mjx_walk.params.conform`), not from a ladder of
+per-version converters: a parameter a file lacks takes the value that means "the feature off"
+(``back_step``, ``pred_lead``, ``speed_trim``, ``pred_smith``: files of versions 2-7 behave as
+they did), and an entry stored without its slope axis (the IP tables of version 2, the push-off
+of versions 2-4) holds the same value on every slope knot; such a file says so in
+``meta["converted_from"]`` and ``meta["schema_filled"]``. Version-1 files (polynomial policies)
+are no longer read (none is kept; the last code that read them is commit ``8e276d2``).
 Files written on 2026-12-14 say ``mjx_walk.policy/2`` for the same container; they load as is.
 
 A policy file holds plain numpy arrays only (loadable with ``allow_pickle=False``): ``format``,
@@ -42,7 +26,7 @@ import os
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -57,12 +41,8 @@ FORMAT_ALIASES = ("mjx_walk.policy/2",)  # the same container, as written for on
 # 8: the Smith term of the latency predictor (``pred_smith``).
 # Files without the key are version 1.
 CONTROLLER_VERSION = 8
-# converted on load: version 1 (polynomials -> tables), version 2 (IP tables -> slope axis),
-# versions 1-3 get ``back_step`` 0 (no back step: their behaviour unchanged), versions 2-4
-# ``po_gain`` and ``po_phase`` on every slope knot (version 1's scalars: on every knot),
-# versions 1-5 ``pred_lead`` 0 (no prediction), versions 1-6 ``speed_trim`` gain 0 (no trim),
-# versions 1-7 ``pred_smith`` 0 (no Smith term)
-RUNNABLE_VERSIONS = (1, 2, 3, 4, 5, 6, 7, 8)
+# versions 2-7 load through the parameters' schema (params.conform); version 1 is not read
+RUNNABLE_VERSIONS = (2, 3, 4, 5, 6, 7, 8)
 CONTROLLERS = ("descriptive", "lipm", "descriptive+mlp")
 # A neural policy (descriptive+mlp) also stores its network as plain arrays whose names start
 # with this prefix (mjx_walk.residual.to_arrays); load_policy returns them as meta["mlp"].
@@ -114,7 +94,8 @@ def save_policy(path: str | Path, params: dict[str, Any], meta: dict | None = No
     m = {"model_hash": _hash(spec), "controller_version": CONTROLLER_VERSION,
          "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
     m.update({k: v for k, v in (meta or {}).items()
-              if k not in ("model_hash", "controller_version", "converted_from")})
+              if k not in ("model_hash", "controller_version", "converted_from",
+                            "schema_filled")})
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
     for k, v in (extra or {}).items():
         if not k.startswith(NEURAL_PREFIX) or k in arrays:
@@ -132,9 +113,23 @@ def _hash(spec) -> str:
     return model_hash() if spec is None else model_hash(spec)
 
 
-def load_policy(path: str | Path, spec=None) -> tuple[dict[str, np.ndarray], dict, str]:
-    """Load and validate a policy file: (params, meta, controller); ``spec``: the robot it must
-    have been made for (None: the shipped one). Raises :class:`PolicyError`."""
+class Policy(NamedTuple):
+    """A loaded policy file: its parameters (float64 arrays), ``meta_json`` and controller kind;
+    unpacks as ``params, meta, controller``."""
+
+    params: dict[str, np.ndarray]
+    meta: dict
+    controller: str
+
+    @property
+    def network(self) -> dict[str, np.ndarray] | None:
+        """The residual network's arrays of a ``descriptive+mlp`` policy (else None)."""
+        return self.meta.get("mlp")
+
+
+def load_policy(path: str | Path, spec=None) -> Policy:
+    """Load and validate a policy file (:class:`Policy`); ``spec``: the robot it must have been
+    made for (None: the shipped one). Raises :class:`PolicyError`."""
     path = Path(path)
     if not path.exists():
         raise PolicyError(f"policy file {str(path)!r} does not exist")
@@ -163,33 +158,10 @@ def load_policy(path: str | Path, spec=None) -> tuple[dict[str, np.ndarray], dic
             f"policy file {str(path)!r} was made for controller_version {ver} on model "
             f"{mh}; this code runs controller_version {RUNNABLE_VERSIONS} on model "
             f"{_hash(spec)}")
-    if ver == 1 and controller == "descriptive":
-        old = P.legacy_shapes()
-        bad = [k for k in data if k in old and np.shape(data[k]) != old[k]]
-        if bad:
-            raise PolicyError(f"policy file {str(path)!r} (controller_version 1): parameters "
-                              f"{bad} do not have their version-1 shapes")
-        data = P.from_legacy(data)
-        meta = dict(meta, converted_from="controller_version 1")
-    elif ver == 2:
-        data = P.from_version2(data)
-        meta = dict(meta, converted_from="controller_version 2")
-    if 2 <= ver < 5:
-        data = P.from_version4(data)
-        meta.setdefault("converted_from", f"controller_version {ver}")
-    if ver < 4 and "back_step" not in data:
-        data["back_step"] = np.float64(0.0)
-        meta.setdefault("converted_from", f"controller_version {ver}")
-    if ver < 6 and "pred_lead" not in data:
-        data = P.from_version5(data)
-        meta.setdefault("converted_from", f"controller_version {ver}")
-    if ver < 7 and "speed_trim" not in data:
-        data = P.from_version6(data)
-        meta.setdefault("converted_from", f"controller_version {ver}")
-    if ver < 8 and "pred_smith" not in data:
-        data = P.from_version7(data)
-        meta.setdefault("converted_from", f"controller_version {ver}")
     neural = {k: data.pop(k) for k in list(data) if k.startswith(NEURAL_PREFIX)}
+    data, filled = P.conform(data)
+    if filled:
+        meta = dict(meta, converted_from=f"controller_version {ver}", schema_filled=filled)
     if controller == "descriptive+mlp":
         from mjx_walk.residual import MLP
 
@@ -201,4 +173,4 @@ def load_policy(path: str | Path, spec=None) -> tuple[dict[str, np.ndarray], dic
     errs = P.check(data)
     if errs:
         raise PolicyError(f"policy file {str(path)!r}: " + "; ".join(errs))
-    return {k: np.asarray(v, dtype=np.float64) for k, v in data.items()}, meta, controller
+    return Policy({k: np.asarray(v, dtype=np.float64) for k, v in data.items()}, meta, controller)

@@ -39,28 +39,23 @@ def _write(path, arrays):
     path.write_bytes(buf.getvalue())
 
 
-def test_format_1_file_loads_exactly_on_the_knots(tmp_path):
-    """A format-1 policy (polynomial posture policies, scalar gains) still loads; its tables equal
-    the polynomials at every speed x slope knot and its gains are the scalars at every speed."""
-    rng = np.random.default_rng(0)
-    old = {k: rng.uniform(0.1, 0.5, size=sh) for k, sh in P.legacy_shapes().items()}
+def test_version_1_files_are_refused_with_one_line(tmp_path, default_params):
+    """Version 1 (polynomial policies, no ``controller_version``) is no longer read: refused by
+    name, not misread through the schema."""
     path = tmp_path / "v1.npz"
     _write(path, dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
-                      meta_json=np.array("{}"), **old))
-    params, meta, _ = policy_io.load_policy(path)
-    assert meta["converted_from"] == "controller_version 1"
-    for i, v in enumerate(P.SPEED_KNOTS):
-        for j, s in enumerate(np.deg2rad(P.SLOPE_KNOTS_DEG)):
-            phi = P.legacy_features(np, np.float64(v), np.float64(s))
-            assert params["torso"][i, j] == pytest.approx(float(phi @ old["torso"]))
-            at = P.at_command(np, params, np.float64(v), np.float64(s))
-            assert at["step_angle"] == pytest.approx(float(phi @ old["step_angle"]))
-    np.testing.assert_array_equal(params["knee_pd"], np.broadcast_to(old["knee_pd"], (P.NV, 2)))
-    # a format-1 file with format-2 shapes is refused, naming the entries
-    _write(path, dict(format=np.array("mjx_walk.policy/1"), controller=np.array("descriptive"),
-                      meta_json=np.array("{}"), **P.default_params()))
-    with pytest.raises(policy_io.PolicyError, match="version-1 shapes"):
+                      meta_json=np.array("{}"), **default_params))
+    with pytest.raises(policy_io.PolicyError, match="controller_version 1 "):
         policy_io.load_policy(path)
+
+
+def test_load_returns_one_policy_object(tmp_path, default_params):
+    path = tmp_path / "p.npz"
+    policy_io.save_policy(path, default_params, {"note": "x"})
+    pol = policy_io.load_policy(path)
+    assert pol.controller == "descriptive" and pol.meta["note"] == "x" and pol.network is None
+    params, meta, kind = pol  # unpacks as before
+    assert params is pol.params and kind == "descriptive"
 
 
 def _good(default_params):
@@ -110,8 +105,8 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path, default_params):
 
 def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
     """A version-2 file's (10, 32) foot-placement tables load as (10, 3, 32), the same on every
-    slope knot, so the controller reads exactly the old table on any slope; the shipped policy
-    (version 2) is converted the same way."""
+    slope knot (the schema of ``ip_table`` entries), so the controller reads exactly the old
+    table on any slope."""
     rng = np.random.default_rng(1)
     th, pu = rng.uniform(0.1, 0.5, P.IP_TABLE_SHAPE_V2), rng.uniform(0, 30, P.IP_TABLE_SHAPE_V2)
     arrays = dict(_good(default_params), ip_theta_table=th, ip_push_table=pu,
@@ -138,8 +133,8 @@ def test_version_2_ip_tables_load_with_a_slope_axis(tmp_path, default_params):
     assert meta_s["controller_version"] == policy_io.CONTROLLER_VERSION
     assert "converted_from" not in meta_s
     assert shipped["ip_theta_table"].shape == P.IP_TABLE_SHAPE
-    # a version-3 file without the slope axis is refused
-    _write(path, dict(_good(default_params), ip_theta_table=th,
+    # a table of neither shape is refused, named
+    _write(path, dict(_good(default_params), ip_theta_table=th[:, :7],
                       meta_json=np.array(json.dumps({"controller_version": 3}))))
     with pytest.raises(policy_io.PolicyError, match="ip_theta_table' has shape"):
         policy_io.load_policy(path)
