@@ -809,7 +809,8 @@ def build_parser() -> argparse.ArgumentParser:
             _robot_flag(p)
         if name == "train-ppo":
             p.add_argument("--segments", type=int, default=None,
-                           help="number of ppo.train segments (one checkpoint each)")
+                           help="evaluation epochs of the one ppo.train call (a checkpoint "
+                                "and a metrics row each)")
             p.add_argument("--time-budget", type=float, default=None,
                            help="stop after the segment that passes this many seconds")
         if name == "train-es":

@@ -279,6 +279,10 @@ def summary_row(ev: dict) -> dict:
             "cost_of_transport": pick(ev["cost_of_transport"])}
 
 
+class _Stop(Exception):
+    """Raised from Brax's ``policy_params_fn`` to end a ``ppo.train`` call at a segment."""
+
+
 def train(
     cfg: dict,
     *,
@@ -293,12 +297,16 @@ def train(
     best_so_far: float = -np.inf,
     time_budget_s: float | None = None,
 ) -> tuple[tuple, dict]:
-    """The segment loop: ``cfg["segments"]`` calls of ``brax.training.agents.ppo.train``.
+    """``cfg["segments"]`` segments of PPO in ONE ``brax.training.agents.ppo.train`` call (one
+    compile): a segment is one of its evaluation epochs (``timesteps_per_segment`` env steps).
+    A resumed run starts a new call from the checkpointed parameters (normaliser, policy,
+    value); Brax 0.14's ``ppo.train`` neither returns nor restores its optimiser state, so Adam's
+    moments start afresh at a resume (only there).
 
     Args:
       cfg: a validated config (:func:`default_config`).
-      seed: segment k trains with seed ``seed * 100_003 + k``; the untrained policy is
-        :func:`initial_params` of ``seed``.
+      seed: a call starting at segment k trains with seed ``seed * 100_003 + k``; the
+        untrained policy is :func:`initial_params` of ``seed``.
       base: base descriptive policy (default :func:`base_params` of the config).
       start: ``(first segment, params at its start, env steps so far, wall s so far)`` to
         resume from.
@@ -343,37 +351,59 @@ def train(
         first, params, env_steps, wall0 = start
     n_seg = int(cfg["segments"])
     steps_seg = _ppo_env_steps(cfg)
-    for k in range(first, n_seg):
-        t0 = time.perf_counter()
-        _, params, _ = ppo.train(
+    if first >= n_seg:
+        return params, {"segments": first, "env_steps": env_steps, "fitness_best": best_so_far,
+                        "wall_s": time.perf_counter() - t_call, "rows": rows}
+    # ONE ppo.train call for the remaining segments (one compile): a segment is one of its
+    # evaluation epochs; after each, Brax hands the parameters to policy_params_fn, where the
+    # fixed evaluation, the metrics row, the best policy and the checkpoint are written, and
+    # where a spent time budget stops the call.
+    st = {"k": first, "params": params, "best": best_so_far, "t": time.perf_counter(),
+          "calls": 0, "env_steps": env_steps}
+    steps0 = env_steps
+
+    def on_params(step, make_policy, pr):
+        st["calls"] += 1
+        if st["calls"] == 1:  # Brax's call before training: the parameters it was given
+            return
+        pr = jax.tree_util.tree_map(np.asarray, pr)
+        k = st["k"] + 1
+        now = time.perf_counter()
+        steps = steps0 + int(step)
+        row = {"iteration": k, "env_steps": steps,
+               "wall_s": round(wall0 + now - t_call, 3),
+               "train_sps": round((steps - st["env_steps"]) / max(now - st["t"], 1e-9), 1)}
+        row.update(summary_row(evaluate(policy_weights(pr))))
+        if row["eval_return"] > st["best"]:
+            st["best"] = row["eval_return"]
+            policy_params_fn(k, pr, row)
+        row.update(fitness_mean=row["eval_return"], fitness_best=st["best"])
+        rows.append(row)
+        progress_fn(row)
+        checkpoint_fn(k, steps, pr)  # last: a resume redoes a segment it lacks
+        st.update(k=k, params=pr, env_steps=steps, t=time.perf_counter())
+        if (k < n_seg and time_budget_s is not None
+                and time.perf_counter() - t_call > time_budget_s):
+            raise _Stop
+
+    try:
+        ppo.train(
             environment=env,
-            num_timesteps=steps_seg,
+            num_timesteps=(n_seg - first) * steps_seg,
             episode_length=int(cfg["env"]["episode_length"]),
             action_repeat=int(cfg["env"]["action_repeat"]),
             wrap_env_fn=walk_env.wrap_for_training,
             network_factory=network_factory(cfg),
-            seed=int(seed) * 100_003 + k,
-            num_evals=1,
+            seed=int(seed) * 100_003 + first,
+            num_evals=n_seg - first + 1,
             run_evals=False,
+            policy_params_fn=on_params,
             restore_params=params,
             **kw,
         )
-        params = jax.tree_util.tree_map(np.asarray, params)
-        t_train = time.perf_counter() - t0
-        env_steps += steps_seg
-        row = {"iteration": k + 1, "env_steps": env_steps,
-               "wall_s": round(wall0 + time.perf_counter() - t_call, 3),
-               "train_sps": round(steps_seg / t_train, 1)}
-        row.update(summary_row(evaluate(policy_weights(params))))
-        if row["eval_return"] > best_so_far:
-            best_so_far = row["eval_return"]
-            policy_params_fn(k + 1, params, row)
-        row.update(fitness_mean=row["eval_return"], fitness_best=best_so_far)
-        rows.append(row)
-        progress_fn(row)
-        checkpoint_fn(k + 1, env_steps, params)  # last: a resume redoes a segment it lacks
-        if time_budget_s is not None and time.perf_counter() - t_call > time_budget_s:
-            break
+    except _Stop:
+        pass
+    params, env_steps, best_so_far = st["params"], st["env_steps"], st["best"]
     return params, {"segments": rows[-1]["iteration"] if rows else first, "env_steps": env_steps,
                     "fitness_best": best_so_far, "wall_s": time.perf_counter() - t_call,
                     "rows": rows}
