@@ -215,6 +215,15 @@ def summary(cells: list[dict]) -> dict:
     }
 
 
+def _ref_job(job) -> tuple[np.ndarray, int]:
+    """A push-free reference run in plain MuJoCo (a pool worker): its touchdown times, count."""
+    from mjx_walk import cpu
+
+    p, scn, duration, robot = job
+    _, acc, _ = cpu.Runner(robot).run(p, scn, duration)
+    return np.asarray(acc.td_time), int(np.asarray(acc.n_td))
+
+
 def measure(p: dict, spec: BasinSpec, *, backend: str = "cpu", policy: str = "",
             variation: dict | None = None, workers: int = 0, robot: RobotSpec | None = None
             ) -> dict:
@@ -223,43 +232,94 @@ def measure(p: dict, spec: BasinSpec, *, backend: str = "cpu", policy: str = "",
     object of interface.md (``speed_cmd``, ``slope_deg``, ``cells``) plus the reference step,
     the variation, a :func:`summary` and the wall time (s). ``variation``: keyword values of
     :func:`mjx_walk.scenario.make` (mass_scale, friction, delay_ms, obs_noise), for every cell.
-    ``robot``: the robot's spec (None: the shipped robot); the cells run through
-    :mod:`mjx_walk.evaluate` (its one CPU pool, or one batched MJX call)."""
+    ``robot``: the robot's spec (None: the shipped robot). Raises :class:`NoReferenceStep`."""
+    return measure_many(p, [spec], backend=backend, policy=policy, variation=variation,
+                        workers=workers, robot=robot)[0]
+
+
+def measure_many(p: dict, specs: list[BasinSpec], *, backend: str = "cpu", policy: str = "",
+                 variation: dict | None = None, workers: int = 0,
+                 robot: RobotSpec | None = None, strict: bool = True) -> list[dict]:
+    """:func:`measure` at several commands at once: every command's push-free reference in one
+    batch, then every cell of every command in ONE batched MJX call (or :mod:`mjx_walk.evaluate`'s
+    one CPU pool). The specs must share ``duration``. ``strict`` False: a command without a
+    reference step (it fell or stood) comes back with ``error`` and no cells instead of
+    raising."""
     from mjx_walk import evaluate
     from mjx_walk import variation as V
 
+    if len({s.duration for s in specs}) != 1:
+        raise ValueError("measure_many: the specs must share one duration (one batch)")
+    dur = specs[0].duration
     var = dict(variation or {})
     t0 = time.perf_counter()
-    ref = scenario.make(spec.speed, spec.slope_deg, None, "walking", 0, **var)
-    vary = not V.is_nominal(ref)
+    refs = [scenario.make(s.speed, s.slope_deg, None, "walking", 0, **var) for s in specs]
+    vary = not V.is_nominal(refs[0])
     if backend == "cpu":
-        from mjx_walk import cpu
-
-        _, acc, _ = cpu.Runner(robot).run(p, ref, spec.duration)
+        tds = evaluate.cpu_map(_ref_job, [(p, r, dur, robot) for r in refs], workers or None)
     else:
         from mjx_walk import rollout
 
-        _, acc, _ = rollout.replay(p, ref, spec.duration, vary=vary, spec=robot)
-    t_td, step_t = reference_step(acc.td_time, int(np.asarray(acc.n_td)), spec.after)
-    cells = scenarios(spec, t_td, step_t, **var)
-    if backend == "cpu":
-        jobs = [(p, c, spec.duration, policy, None, None, robot) for c in cells]
+        td, n = rollout.touchdowns(p, refs, dur, vary=vary, spec=robot)
+        tds = [(td[i], int(n[i])) for i in range(len(refs))]
+    steps, cells, errors = [], [], {}
+    for k, (spec, (td, n)) in enumerate(zip(specs, tds, strict=True)):
+        try:
+            steps.append(reference_step(td, n, spec.after))
+        except NoReferenceStep as e:
+            if strict:
+                raise
+            steps.append(None)
+            errors[k] = str(e)
+            continue
+        cells.extend(scenarios(spec, *steps[-1], **var))
+    if not cells:
+        results = []
+    elif backend == "cpu":
+        jobs = [(p, c, dur, policy, None, None, robot) for c in cells]
         results = evaluate.cpu_map(evaluate._cpu_job, jobs, workers or None)
     else:
         sim = None if robot is None else evaluate.sim_of(robot)
         results = evaluate.run_cells({k: np.asarray(v)[None] for k, v in p.items()}, cells,
-                                     spec.duration, policy=policy, sim=sim)[0]
+                                     dur, policy=policy, sim=sim)[0]
     rs = robot or RobotSpec()
-    viable = ip_viable(policy_at(p, spec), spec, step_t, mass=rs.total_mass,
-                       leg=rs.ip_leg_length)
-    out_cells = cells_json(spec, results, viable)
-    return {
-        "speed_cmd": float(spec.speed), "slope_deg": float(spec.slope_deg), "backend": backend,
-        "policy": policy, "push_duration_s": spec.push_duration, "after_s": spec.after,
-        "duration_s": spec.duration,
-        "reference": {"touchdown_s": t_td, "step_time_s": step_t},
-        "variation": V.record(ref),
-        "cells": out_cells,
-        "summary": summary(out_cells),
-        "wall_s": time.perf_counter() - t0,
-    }
+    wall = time.perf_counter() - t0
+    out, at = [], 0
+    for k, spec in enumerate(specs):
+        rec = {"speed_cmd": float(spec.speed), "slope_deg": float(spec.slope_deg),
+               "backend": backend, "policy": policy, "push_duration_s": spec.push_duration,
+               "after_s": spec.after, "duration_s": spec.duration,
+               "variation": V.record(refs[k]), "wall_s": wall}
+        if steps[k] is None:
+            out.append(dict(rec, reference=None, cells=[], error=errors[k]))
+            continue
+        t_td, step_t = steps[k]
+        n_cells = len(spec.impulses) * len(spec.phases)
+        viable = ip_viable(policy_at(p, spec), spec, step_t, mass=rs.total_mass,
+                           leg=rs.ip_leg_length)
+        out_cells = cells_json(spec, results[at:at + n_cells], viable)
+        at += n_cells
+        out.append(dict(rec, reference={"touchdown_s": t_td, "step_time_s": step_t},
+                        cells=out_cells, summary=summary(out_cells)))
+    return out
+
+
+RECOVER_STEPS = 4  # a push is recovered like a walker: back within 10 % within this many steps
+
+
+def grid_summary(basins: list[dict], impulse: float = 20.0) -> dict:
+    """Over a push sweep of several commands: of the cells (command x phase) with the push of
+    +-``impulse`` N s (the paper's 100 N x 0.2 s), how many survived and how many recovered
+    within :data:`RECOVER_STEPS` steps, forward and backward; and the commands without a
+    reference step."""
+    out = {"impulse_ns": impulse, "recover_steps": RECOVER_STEPS,
+           "commands": len(basins), "no_reference": sum(1 for b in basins if b.get("error"))}
+    for name, sign in (("forward", 1.0), ("backward", -1.0)):
+        cs = [c for b in basins for c in b["cells"]
+              if abs(c["impulse_ns"] - sign * impulse) < 1e-9]
+        rec = [c for c in cs if c["survived"] and c["recovery_steps"] is not None
+               and c["recovery_steps"] <= RECOVER_STEPS]
+        out[name] = {"cells": len(cs), "survived": sum(c["survived"] for c in cs),
+                     "recovered": len(rec)}
+    return out
+

@@ -466,6 +466,8 @@ def cmd_basin(a) -> int:
     rspec = _robot_spec(a)
     params, meta, kind = _load(a.policy, rspec)
     outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
+    if a.speeds is not None or a.slopes is not None:
+        return _basin_grid(a, basin, params, imps, phases, var, rspec, outs)
     spec = basin.BasinSpec(speed=a.speed, slope_deg=a.slope, impulses=tuple(float(j) for j in imps),
                            phases=tuple(float(p) for p in phases),
                            push_duration=a.push_duration, after=a.after, duration=a.duration)
@@ -498,6 +500,63 @@ def cmd_basin(a) -> int:
         from mjx_walk import plots_basin
 
         plots_basin.basin_heatmap(r, outs["plot"])
+    return 0
+
+
+def _basin_grid(a, basin, params, imps, phases, var, rspec, outs) -> int:
+    """``basin --speeds ... --slopes ...``: the push sweep at every command of the grid, every
+    cell of every command in one batched call."""
+    from mjx_walk import scenario
+
+    try:
+        speeds = scenario.parse_range(a.speeds or str(a.speed))
+        slopes = scenario.parse_range(a.slopes or str(a.slope))
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if speeds.size == 0 or slopes.size == 0:
+        raise UsageError("--speeds and --slopes must not be empty")
+    for v in speeds:
+        _finite("speeds", float(v), *scenario.SPEED_RANGE)
+        if v <= 0:
+            raise UsageError("--speeds must be > 0 m/s for a basin (it pushes a walking robot)")
+    for sl in slopes:
+        _finite("slopes", float(sl), *scenario.SLOPE_RANGE_DEG)
+    specs = [basin.BasinSpec(speed=float(v), slope_deg=float(sl),
+                             impulses=tuple(float(j) for j in imps),
+                             phases=tuple(float(p) for p in phases),
+                             push_duration=a.push_duration, after=a.after, duration=a.duration)
+             for v in speeds for sl in slopes]
+    t0 = time.perf_counter()
+    bs = basin.measure_many(params, specs, backend=a.backend, policy=str(a.policy),
+                            variation=var, workers=a.workers, robot=rspec, strict=False)
+    paper = basin.grid_summary(bs)
+    r = {"backend": a.backend, "policy": str(a.policy), "commands": bs, "summary": paper,
+         "wall_s": time.perf_counter() - t0}
+    print(f"{'speed':>6} {'slope':>6} {'fw_all':>6} {'bw_all':>6} {'fw_best':>7} "
+          f"{'bw_best':>7} {'survived':>8}")
+    for b in bs:
+        if b.get("error"):
+            print(f"{b['speed_cmd']:6.2f} {b['slope_deg']:6.1f}  no reference step: "
+                  f"{b['error']}")
+            continue
+        sm = b["summary"]
+        print(f"{b['speed_cmd']:6.2f} {b['slope_deg']:6.1f} "
+              f"{sm['forward_min_over_phases_ns']:6g} {sm['backward_min_over_phases_ns']:6g} "
+              f"{sm['forward_max_best_phase_ns']:7g} {sm['backward_max_best_phase_ns']:7g} "
+              f"{sm['survived_fraction']:8.2f}")
+    fw, bw = paper["forward"], paper["backward"]
+    print(f"the {paper['impulse_ns']:g} N s push (reach in N s at every phase / best phase): "
+          f"forward {fw['survived']}/{fw['cells']} survived, {fw['recovered']} back within 10 % "
+          f"in {paper['recover_steps']} steps; backward {bw['survived']}/{bw['cells']}, "
+          f"{bw['recovered']} ({a.backend}, {r['wall_s']:.1f} s wall)")
+    from mjx_walk.policy_io import atomic_write_text
+
+    if outs["json"]:
+        atomic_write_text(outs["json"], json.dumps(r, indent=1))
+    if outs["plot"]:
+        from mjx_walk import plots_basin
+
+        plots_basin.reach_grid_figure(r, outs["plot"])
     return 0
 
 
@@ -778,6 +837,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default=str(DEFAULT_POLICY))
     p.add_argument("--speed", type=float, default=0.65, help="commanded speed, m/s")
     p.add_argument("--slope", type=float, default=0.0, help="ground slope, deg (+ uphill)")
+    p.add_argument("--speeds", default=None,
+                   help="push sweep over a grid: commanded speeds START:STOP:STEP "
+                        "(with --slopes; every cell of every command in one batch)")
+    p.add_argument("--slopes", default=None, help="push sweep over a grid: slopes, deg")
     p.add_argument("--impulses", default="-60:60:5", help="N s on the torso, START:STOP:STEP")
     p.add_argument("--phases", default="0:0.9:0.1",
                    help="push start as a fraction of the step after a touchdown")

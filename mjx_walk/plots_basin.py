@@ -74,3 +74,35 @@ def basins_figure(results: list[dict], path: str | Path) -> None:
 def _title(r: dict) -> str:
     return (f"{r['speed_cmd']:g} m/s, slope {r['slope_deg']:g} deg ({r['backend']}): green "
             f"survived (recovery steps), red fell;\nblack line: IP model viable boundary")
+
+
+def reach_grid_figure(result: dict, path: str | Path) -> None:
+    """The push sweep over a grid (``mjx-walk basin --speeds ... --slopes ...``): per command,
+    the forward and the backward reach at the worst phase (N s: the largest impulse survived
+    at every phase with every smaller one), speed x slope; a cross where the command had no
+    reference step."""
+    bs = result["commands"]
+    speeds = sorted({b["speed_cmd"] for b in bs})
+    slopes = sorted({b["slope_deg"] for b in bs})
+    fig, axes = plt.subplots(1, 2, figsize=(2 * (2.8 + 0.7 * len(slopes)),
+                                            2.0 + 0.4 * len(speeds)),
+                             squeeze=False, layout="constrained")
+    for ax, key, name in zip(axes[0], ("forward_min_over_phases_ns",
+                                       "backward_min_over_phases_ns"),
+                             ("forward", "backward"), strict=True):
+        z = np.full((len(speeds), len(slopes)), np.nan)
+        for b in bs:
+            if b.get("summary"):
+                z[speeds.index(b["speed_cmd"]), slopes.index(b["slope_deg"])] = b["summary"][key]
+        im = ax.imshow(z, origin="lower", aspect="auto", cmap="viridis", vmin=0)
+        for i in range(len(speeds)):
+            for j in range(len(slopes)):
+                ax.text(j, i, "x" if np.isnan(z[i, j]) else f"{z[i, j]:g}", ha="center",
+                        va="center", fontsize=7, color="w")
+        ax.set_xticks(range(len(slopes)), [f"{s:g}" for s in slopes])
+        ax.set_yticks(range(len(speeds)), [f"{v:g}" for v in speeds])
+        ax.set_xlabel("slope (deg)")
+        ax.set_ylabel("commanded speed (m/s)")
+        ax.set_title(f"{name} reach, every phase (N s)", fontsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    _save(fig, path)

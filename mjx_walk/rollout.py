@@ -190,6 +190,34 @@ def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None 
 
 
 @functools.lru_cache(maxsize=4)
+def _touchdown_fn(duration: float, vary: bool, spec: robot.RobotSpec | None):
+    sim = Sim(spec)
+    f = episode_fn(sim, duration, vary=vary)
+
+    def one(p, s, q, v):
+        acc = f(p, s, q, v)[1]
+        return acc.td_time, acc.n_td
+
+    return sim, jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+
+
+def touchdowns(params: dict, scns: list[Scenario], duration: float, *, vary: bool = False,
+               spec: robot.RobotSpec | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Touchdown times (S, ``metrics.MAX_STEPS``; s) and counts (S,) of one policy's episodes
+    on the scenarios ``scns``, in ONE batched MJX call (the push-recovery references of
+    :func:`mjx_walk.basin.measure_many`)."""
+    from mjx_walk import scenario as S
+
+    sim, fn = _touchdown_fn(float(duration), bool(vary), spec)
+    batch = S.stack(list(scns))
+    q, v = sim.initial_states(batch)
+    p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
+    s = Scenario(*[jnp.asarray(np.asarray(x)) for x in batch])
+    td, n = fn(p, s, jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
+    return np.asarray(td, np.float64), np.asarray(n)
+
+
+@functools.lru_cache(maxsize=4)
 def _replay_fn(duration: float, log_every: int, vary: bool = False,
                terrain: T.Terrain | None = None, spec: robot.RobotSpec | None = None):
     sim = Sim(spec, terrain=terrain)

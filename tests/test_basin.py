@@ -1,0 +1,43 @@
+"""The push sweep over a grid (``basin --speeds ... --slopes ...``): every cell of every command
+in one batch, the same cells as one command's basin, the paper push's counts."""
+
+import json
+
+import numpy as np
+
+from mjx_walk import basin, cli
+
+
+def test_grid_push_sweep_writes_every_cell_and_matches_single_basins(tmp_path, capsys):
+    out = tmp_path / "sweep.json"
+    plot = tmp_path / "sweep.png"
+    assert cli.main(["basin", "--policy", "checkpoints/default.npz", "--speeds", "0.6:1.0:0.4",
+                     "--slopes", "0", "--impulses=-20:20:40", "--phases", "0:0.5:0.5",
+                     "--backend", "cpu", "--duration", "8", "--after", "3", "--workers", "1",
+                     "--json", str(out), "--plot", str(plot)]) == 0
+    assert "the 20 N s push" in capsys.readouterr().out
+    r = json.loads(out.read_text())
+    assert [(b["speed_cmd"], b["slope_deg"]) for b in r["commands"]] == [(0.6, 0.0), (1.0, 0.0)]
+    for b in r["commands"]:
+        assert len(b["cells"]) == 2 * 2  # impulses x phases
+        assert {c["impulse_ns"] for c in b["cells"]} == {-20.0, 20.0}
+    sm = r["summary"]
+    assert sm["forward"]["cells"] == sm["backward"]["cells"] == 4  # 2 commands x 2 phases
+    assert sm["forward"]["recovered"] <= sm["forward"]["survived"] <= 4
+    assert plot.stat().st_size > 1000
+    # the sweep's 1.0 m/s command is exactly that command's own basin (plain MuJoCo)
+    from mjx_walk import policy_io
+
+    params = policy_io.load_policy("checkpoints/default.npz").params
+    one = basin.measure(params, basin.BasinSpec(speed=1.0, slope_deg=0.0, impulses=(-20.0, 20.0),
+                                                phases=(0.0, 0.5), duration=8.0, after=3.0),
+                        backend="cpu", policy="checkpoints/default.npz", workers=1)
+    keys = ("survived", "recovery_steps", "peak_speed", "push_start_s")
+    assert [[c[k] for k in keys] for c in one["cells"]] == \
+        [[c[k] for k in keys] for c in r["commands"][1]["cells"]]
+    # a command without a reference step (no two touchdowns after 1.9 s of 2 s) is reported
+    bs = basin.measure_many(params, [basin.BasinSpec(speed=1.0, impulses=(20.0,), phases=(0.0,),
+                                                     duration=2.0, after=1.9)],
+                            backend="cpu", workers=1, strict=False)
+    assert bs[0]["cells"] == [] and "touchdowns" in bs[0]["error"]
+    assert np.isfinite(one["summary"]["survived_fraction"])
