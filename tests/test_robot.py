@@ -108,3 +108,24 @@ def test_cli_runs_another_robot_and_refuses_the_shipped_policy_on_it(tmp_path, c
                      "--slopes", "0", "--duration", "3", "--backend", "cpu", "--workers", "1",
                      "--json", str(g)]) == 0
     assert json.loads(g.read_text())[0]["mean_speed"] == pytest.approx(r["mean_speed"])
+
+
+@pytest.mark.parametrize("name", ["heavy", "long_legs"])
+def test_shipped_robot_policies_beat_the_defaults_on_their_robot(name):
+    """checkpoints/robots/NAME.npz (tune --config cpu --robot models/robots/NAME.json, the
+    2-core CPU) against the hand-set defaults it started from, on its own robot in plain
+    MuJoCo: the 10 grid speeds on the level, walking start, 10 s. Measured here (AMD EPYC):
+    heavy 9/10 vs 0/10, long_legs 10/10 vs 0/10; asserted with a margin."""
+    from mjx_walk import evaluate
+    from mjx_walk import params as P
+
+    spec = robot.spec_from_overrides(
+        json.loads((robot.MODEL_DIR / "robots" / f"{name}.json").read_text()))
+    pol = policy_io.load_policy(f"checkpoints/robots/{name}.npz", spec)
+    assert pol.meta["tune"]["robot"] == json.loads(
+        (robot.MODEL_DIR / "robots" / f"{name}.json").read_text())
+    sw = evaluate.Sweep(speeds=tuple(P.SPEED_KNOTS), slopes_deg=(0.0,), starts=("walking",),
+                        seeds=1, duration=10.0)
+    tuned = evaluate.summarize(evaluate.run(pol.params, sw, backend="cpu", robot=spec))
+    base = evaluate.summarize(evaluate.run(P.default_params(), sw, backend="cpu", robot=spec))
+    assert tuned["accepted"] >= 7 and tuned["accepted"] >= base["accepted"] + 5, (tuned, base)
