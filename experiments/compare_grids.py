@@ -14,12 +14,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from mjx_walk import plots
+from mjx_walk import cli, plots, policy_io
 from mjx_walk.metrics import acceptance
 
 GRID_FLAGS = ("speeds", "slopes", "duration", "start", "seeds", "backend", "workers")
@@ -29,19 +27,19 @@ def grid_cells(policy: str, a: argparse.Namespace, keep: Path | None, tag: str) 
     """The per-run objects of ``mjx-walk grid`` for one policy (or a saved grid JSON)."""
     if policy.endswith(".json"):
         return json.loads(Path(policy).read_text())
-    with tempfile.TemporaryDirectory() as tmp:
-        out = (keep / f"grid_{tag}.json") if keep else Path(tmp) / "grid.json"
-        cmd = [sys.executable, "-m", "mjx_walk.cli", "grid", "--policy", policy,
-               "--json", str(out)]
-        for k in GRID_FLAGS:
-            v = getattr(a, k)
-            if v is not None:
-                cmd.append(f"--{k}={v}")  # '=' keeps negative ranges (--slopes=-10:10:5) whole
-        print(f"[{tag}] {' '.join(cmd[2:])}", flush=True)
-        p = subprocess.run(cmd)
-        if p.returncode != 0:
-            sys.exit(p.returncode)
-        return json.loads(out.read_text())
+    flags = ["--policy", policy]
+    for k in GRID_FLAGS:
+        v = getattr(a, k)
+        if v is not None:
+            flags.append(f"--{k}={v}")  # '=' keeps negative ranges (--slopes=-10:10:5) whole
+    print(f"[{tag}] mjx-walk grid {' '.join(flags)}", flush=True)
+    try:
+        runs = cli.grid_runs(flags)
+    except cli.UsageError as e:
+        sys.exit(f"error: {e}")
+    if keep:
+        policy_io.atomic_write_text(keep / f"grid_{tag}.json", json.dumps(runs, indent=1))
+    return runs
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,14 +14,11 @@ speed over the last 5 s is within 10 % of the command, its mean stance-knee flex
 
 import argparse
 import json
-import subprocess
-import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import host, report
+from mjx_walk import cli, evaluate, host, report
 from mjx_walk.metrics import SPEED_TOL, acceptance, speed_error
 from mjx_walk.policy_io import atomic_write_text
 from mjx_walk.scenario import parse_range
@@ -41,16 +38,12 @@ def off_grid_ranges(speeds: str, slopes: str) -> list[tuple[str, str]]:
 
 def run_grid(policy: str, backend: str, speeds: str, slopes: str, duration: float, start: str,
              seeds: int) -> list[dict]:
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "g.json"
-        cmd = [sys.executable, "-m", "mjx_walk.cli", "grid", "--policy", policy, "--backend",
-               backend, "--speeds", speeds, "--slopes", slopes, "--duration", str(duration),
-               "--start", start, "--seeds", str(seeds), "--json", str(out)]
-        p = subprocess.run(cmd, capture_output=True, text=True)
-        if p.returncode:
-            raise SystemExit(p.stderr[-2000:])
-        print(p.stdout.splitlines()[-1])
-        return json.loads(out.read_text())
+    runs = cli.grid_runs(["--policy", policy, "--backend", backend, f"--speeds={speeds}",
+                          f"--slopes={slopes}", "--duration", str(duration), "--start", start,
+                          "--seeds", str(seeds)])
+    n = evaluate.summarize(runs)
+    print(f"{n['accepted']}/{n['runs']} accepted ({backend}: {speeds} m/s x {slopes} deg)")
+    return runs
 
 
 def summarize(runs: list[dict]) -> dict:

@@ -38,14 +38,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import controller, cpu, host, ip, ip_policy, metrics, policy_io, report, scenario
+from mjx_walk import cli, controller, cpu, host, ip, ip_policy, metrics, policy_io, report, scenario
 from mjx_walk import params as P
 from mjx_walk.optim import ip_dp, ip_rl
 
@@ -155,18 +154,15 @@ def full_grid(policy_file: Path, out_json: Path, duration: float = 20.0,
     :func:`mjx_walk.metrics.acceptance`), counts, wall time and load average."""
     load0 = os.getloadavg()[0]
     t0 = time.time()
-    cmd = [sys.executable, "-m", "mjx_walk.cli", "grid", "--backend", "cpu", "--start", "both",
-           "--seeds", "3", "--duration", f"{duration:g}", *extra, "--policy", str(policy_file),
-           "--json", str(out_json)]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode:
-        raise SystemExit(p.stderr[-2000:])
+    cmd = ["grid", "--backend", "cpu", "--start", "both", "--seeds", "3", "--duration",
+           f"{duration:g}", *extra, "--policy", str(policy_file)]
+    full = cli.grid_runs(cmd[1:])
+    policy_io.atomic_write_text(out_json, json.dumps(full, indent=1))
     wall = time.time() - t0
-    runs = [{**{k: r[k] for k in GRID_KEYS}, "accepted": metrics.acceptance(r)}
-            for r in json.loads(out_json.read_text())]
+    runs = [{**{k: r[k] for k in GRID_KEYS}, "accepted": metrics.acceptance(r)} for r in full]
     falls = [f"{r['speed_cmd']:g} m/s {r['slope_deg']:+g} deg {r['start']} seed {r['seed']}"
              for r in runs if r["fell"]]
-    return {"command": " ".join(["python", "-m", "mjx_walk.cli", *cmd[3:-4], "--policy",
+    return {"command": " ".join(["python", "-m", "mjx_walk.cli", *cmd[:-2], "--policy",
                                  rel(policy_file), "--json", "OUT.json"]),
             "accepted": sum(r["accepted"] for r in runs), "n": len(runs),
             "falls": len(falls), "fell": falls,

@@ -34,14 +34,12 @@ import hashlib
 import json
 import os
 import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import host
+from mjx_walk import cli, evaluate, host
 from mjx_walk.metrics import acceptance
 from mjx_walk.policy_io import atomic_write_text
 
@@ -114,17 +112,17 @@ def mujoco_version() -> str:
 
 def run_grid(policy: str, extra: list[str], duration: float, workers: int) -> tuple[list, float]:
     """``mjx-walk grid --backend cpu`` on the full grid (walking start, seed 0): its runs."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "g.json"
-        cmd = [sys.executable, "-m", "mjx_walk.cli", "grid", "--policy", policy, "--backend",
-               "cpu", "--speeds", SPEEDS, "--slopes", SLOPES, "--duration", str(duration),
-               "--start", "walking", "--workers", str(workers), "--json", str(out), *extra]
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, capture_output=True, text=True)
-        if p.returncode:
-            raise SystemExit(p.stderr[-2000:])
-        print("   ", p.stdout.strip().splitlines()[-1], flush=True)
-        return json.loads(out.read_text()), time.perf_counter() - t0
+    flags = ["--policy", policy, "--backend", "cpu", f"--speeds={SPEEDS}", f"--slopes={SLOPES}",
+             "--duration", str(duration), "--start", "walking", "--workers", str(workers),
+             *extra]
+    t0 = time.perf_counter()
+    try:
+        runs = cli.grid_runs(flags)
+    except cli.UsageError as e:
+        raise SystemExit(f"error: {e}") from None
+    n = evaluate.summarize(runs)
+    print(f"    {n['accepted']}/{n['runs']} accepted", flush=True)
+    return runs, time.perf_counter() - t0
 
 
 def _success(runs: list[dict]) -> dict:

@@ -368,7 +368,21 @@ def cmd_demo(a) -> int:
 
 
 # ---- grid ----------------------------------------------------------------------------------------
-def cmd_grid(a) -> int:
+def grid_runs(flags: list[str]) -> list[dict]:
+    """The runs table of ``mjx-walk grid FLAGS`` (the same flags, checked the same way; no
+    printing, no files): what the batch studies in ``experiments/`` call in-process. Raises
+    :class:`UsageError` (one line) on bad flags."""
+    from mjx_walk import evaluate
+
+    a = build_parser().parse_args(["grid", *flags])
+    params, sweep, mlp, spec = _grid_sweep(a)
+    return evaluate.run(params, sweep, backend=a.backend, policy=str(a.policy),
+                        workers=a.workers or None, mlp=mlp, robot=spec)
+
+
+def _grid_sweep(a):
+    """``grid``'s flags -> (params, :class:`mjx_walk.evaluate.Sweep`, mlp or None, robot spec
+    or None), every value checked (UsageError)."""
     from mjx_walk import evaluate, scenario
 
     try:
@@ -399,13 +413,22 @@ def cmd_grid(a) -> int:
         raise UsageError("grid with a descriptive+mlp policy runs on --backend cpu only")
     if mlp is not None and var:
         raise UsageError("a descriptive+mlp policy runs without model/sensing variations")
-    outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
+    for k in ("json", "plot"):
+        _out_path(getattr(a, k))  # checked before any run
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
     # Ranged variations: one uniform draw per run, reproducible from the run's index and the
     # draw seed (another --draw-seed: another draw of every run, e.g. a held-out one).
     sweep = evaluate.Sweep(speeds=tuple(speeds), slopes_deg=tuple(slopes), starts=starts,
                            seeds=a.seeds, push=push, variation=var, draw_seed=a.draw_seed,
                            duration=a.duration, terrain=ter)
+    return params, sweep, mlp, spec
+
+
+def cmd_grid(a) -> int:
+    from mjx_walk import evaluate
+
+    params, sweep, mlp, spec = _grid_sweep(a)
+    outs = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     t0 = time.perf_counter()
     results = evaluate.run(params, sweep, backend=a.backend, policy=str(a.policy),
                            workers=a.workers or None, mlp=mlp, robot=spec)
