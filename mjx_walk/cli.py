@@ -648,16 +648,25 @@ def _robot_arg(path: str | None) -> dict:
 def cmd_tune(a) -> int:
     from mjx_walk.optim import tune
 
+    saved = Path(a.out) / "config.json"
+    own = a.resume and a.config is None and not a.quick and saved.exists()
     try:
-        cfg = tune.resolve_config(a.config, quick=a.quick)
-    except ValueError as e:
-        raise UsageError(f"--config: {e}") from None
+        if own:  # --resume alone continues the run's own config (and robot, base)
+            run = json.loads(saved.read_text())["config"]
+            cfg = tune.validate(run["tune"])
+        else:
+            cfg = tune.resolve_config(a.config, quick=a.quick)
+    except (ValueError, KeyError, TypeError, json.JSONDecodeError) as e:
+        raise UsageError(f"--config: {e!r}" if own else f"--config: {e}") from None
     robot = _robot_arg(a.robot)
+    if own and a.robot is None:
+        robot = run.get("robot") or {}
+    base_name = run.get("base", a.base) if own and a.base == "defaults" else a.base
     if a.time_budget is not None:
         _finite("time-budget", a.time_budget, 1.0, 1e7)
-    base = None if a.base == "defaults" else _load(a.base)[0]
+    base = None if base_name == "defaults" or own else _load(a.base)[0]
     try:
-        r = tune.tune(a.out, config=cfg, robot=robot, base=base, base_name=a.base,
+        r = tune.tune(a.out, config=cfg, robot=robot, base=base, base_name=base_name,
                       seed=a.seed, time_budget_s=a.time_budget, resume=a.resume)
     except ValueError as e:  # --resume into another run's folder
         raise UsageError(str(e)) from None

@@ -57,8 +57,10 @@ def test_tune_stopped_mid_stage_resumes_to_the_same_result(quick_run, tmp_path):
     va, vb = (json.loads((d / "validation.json").read_text()) for d in (quick_run, out))
     assert va["grid"]["accepted"] == vb["grid"]["accepted"]
     assert va["heldout"]["accepted"] == vb["heldout"]["accepted"]
-    # another config into the same folder is refused, not mixed in
-    assert cli.main(["tune", "--out", str(out), "--resume"]) == 2
+    # another config into the same folder is refused, not mixed in; --resume alone takes the
+    # folder's own config (the finished chain: nothing left to run)
+    assert cli.main(["tune", "--out", str(out), "--resume", "--config", "paper"]) == 2
+    assert cli.main(["tune", "--out", str(out), "--resume"]) == 0
 
 
 def test_robot_overrides_change_the_model_and_its_constants():
