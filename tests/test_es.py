@@ -44,12 +44,16 @@ def test_es_beats_random_search_at_equal_evaluations(es_run, default_params):
     evaluated in all its generations scores below ES's best."""
     _, r = es_run
     prob = es.Problem(copy.deepcopy(CFG), _detuned(default_params))
-    n = CFG["popsize"] * CFG["generations"]
+    pop = CFG["popsize"]
+    n = pop * CFG["generations"]
     rng = np.random.default_rng(123)
     z = (CFG["sigma"] * rng.standard_normal((1, n, prob.dim))).astype(np.float32)
-    f, _ = prob.sharded_evaluate(None)(z)
-    assert float(r["fitness_best"]) > float(np.max(np.asarray(f))), (
-        r["fitness_best"], float(np.max(np.asarray(f))))
+    # a generation's worth at a time: the batch ES evaluated, so the program es_run compiled
+    evaluate = prob.sharded_evaluate(None)
+    f = np.concatenate([np.asarray(evaluate(z[:, i:i + pop])[0]) for i in range(0, n, pop)],
+                       axis=1)
+    assert f.shape == (1, n)
+    assert float(r["fitness_best"]) > float(np.max(f)), (r["fitness_best"], float(np.max(f)))
 
 
 def test_kill_and_resume_is_identical(es_run, default_params, tmp_path):
@@ -158,26 +162,35 @@ def test_regions_tune_their_own_speed_and_combine_exactly(tmp_path, default_para
     knots = {1, 5}  # 0.4 and 1.2 m/s
     assert set().union(*[set(v.tolist()) for v in moved.values()]) <= knots
     assert any(len(v) for v in moved.values())
-    for v, idx in ((0.4, 0), (1.2, 1)):
-        one = es.Problem(dict(cfg, speeds=[v], regions="none"), p)
-        f, _ = one.sharded_evaluate(None)(np.zeros((1, 1, one.dim), np.float32))
+    # The combined policy scored at each speed: the problem started from it, every candidate
+    # at z = 0 (the policy itself), in the batch the ES ran; region r's block of scenarios is
+    # speed r's cells alone.
+    again = es.Problem(cfg, p)
+    np.testing.assert_array_equal(np.asarray(again.scn.speed, np.float32).reshape(2, -1),
+                                  np.float32([[0.4], [1.2]]))
+    f, _ = again.sharded_evaluate(None)(np.zeros((2, cfg["popsize"], again.dim), np.float32))
+    for v, got in zip((0.4, 1.2), np.asarray(f), strict=True):
         reported = float(r["rows"][-1][f"fitness_best_v{v:g}"])
-        np.testing.assert_allclose(float(np.asarray(f)[0, 0]), reported, rtol=1e-5, atol=1e-5)
-        assert idx in (0, 1)
+        np.testing.assert_allclose(got, reported, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("with_base", [True, False])
-def test_export_is_exactly_the_runs_best(tmp_path, default_params, with_base):
+def test_export_is_exactly_the_runs_best(tmp_path, default_params, with_base, request):
     """`mjx-walk export --run` writes exactly the run's policy.npz, whether the run started from
-    --base or from the default (the shipped policy), whatever --policy says."""
+    --base (the module's run, :func:`es_run`: from the detuned policy) or from the default (the
+    shipped policy), whatever --policy says."""
     from mjx_walk import cli, policy_io
 
-    cfg = dict(CFG, popsize=4, generations=1, duration=0.5, speeds=[1.0])
     base = _detuned(default_params) if with_base else None
-    es.train_es(tmp_path / "run", config=copy.deepcopy(cfg), seed=0, progress=False, base=base)
+    if with_base:
+        run = request.getfixturevalue("es_run")[0] / "full"
+    else:
+        run = tmp_path / "run"
+        cfg = dict(CFG, popsize=4, generations=1, duration=0.5, speeds=[1.0])
+        es.train_es(run, config=copy.deepcopy(cfg), seed=0, progress=False, base=base)
     out = tmp_path / "exported.npz"
-    assert cli.main(["export", "--run", str(tmp_path / "run"), "--out", str(out)]) == 0
-    want, _, _ = policy_io.load_policy(tmp_path / "run" / "policy.npz")
+    assert cli.main(["export", "--run", str(run), "--out", str(out)]) == 0
+    want, _, _ = policy_io.load_policy(run / "policy.npz")
     got, meta, _ = policy_io.load_policy(out)
     for k in want:
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)
@@ -223,7 +236,7 @@ def test_knot_regions_tune_their_own_knot_and_combine_exactly(tmp_path, default_
     assert any(not np.allclose(p[k][1, j], default_params[k][1, j]) for k in ("torso", "st_knee")
                for j in (0, 2))
     again = es.Problem(cfg, p)
-    f, _ = again.sharded_evaluate(None)(np.zeros((2, 1, again.dim), np.float32))
+    f, _ = again.sharded_evaluate(None)(np.zeros((2, cfg["popsize"], again.dim), np.float32))
     for lab, got in zip(("k0.4_+10", "k0.4_-10"), np.asarray(f)[:, 0], strict=True):
         # float32 sums over batches of another shape: equal to 1e-4 (a knot acting on the other
         # region's cells would move that region's fitness by far more)

@@ -106,7 +106,7 @@ def batch_fn(sim):
     return rollout.make_batch_rollout(sim, 1.0)
 
 
-def _batch(sim, n=3):
+def _batch(sim, n=4):  # 4 runs, as test_seeds_differ_and_equal_seeds_agree: one compiled batch
     scn = scenario.stack([scenario.make(0.6 + 0.2 * i, 2.0 * i, None, "walking", i)
                           for i in range(n)])
     q, v = sim.initial_states(scn)
@@ -133,7 +133,7 @@ def test_nan_environment_is_isolated(sim, batch_fn, default_params):
     for k in out:
         assert np.all(np.isfinite(out[k][0, 1].astype(float))), k
     for k in ref:
-        np.testing.assert_array_equal(out[k][0, [0, 2]], ref[k][0, [0, 2]])
+        np.testing.assert_array_equal(out[k][0, [0, 2, 3]], ref[k][0, [0, 2, 3]])
 
 
 def test_seeds_differ_and_equal_seeds_agree(sim, batch_fn, default_params):
