@@ -183,6 +183,8 @@ TERRAINS = {
     "5 cm ditch (down at 2 m, up at 3 m)": "steps:-0.05@2,0.05@3",
     "stairs up 3 x 2 cm, 0.6 m apart": "steps:0.02@2,0.02@2.6,0.02@3.2",
     "stairs down 3 x 2 cm, 0.6 m apart": "steps:-0.02@2,-0.02@2.6,-0.02@3.2",
+    "kerbs +-5 cm (random, a step every 0.8-1.6 m)": "kerbs:0.05",
+    "rough ground, bumps 0-5 cm": "rough:0.05",
 }
 TERRAIN_SPEEDS = "0.6:1.2:0.2"
 TERRAIN_DURATION = 12.0
@@ -383,8 +385,9 @@ def write_report(out: Path, data: dict) -> None:
         speeds = sorted({r["speed_cmd"] for v in T.values() for r in v["runs"]})
         md += ["## Step terrain", "",
                f"Walking start on flat ground, {TERRAIN_DURATION:g} s; the ground steps at the "
-               "given distances from the start (`--terrain`, measured in plain MuJoCo; MJX runs "
-               "the same terrain, one compile per terrain). The controller "
+               "given distances from the start (`--terrain`, a height field whose step faces are "
+               "2 cm ramps; measured in plain MuJoCo; MJX runs the same ground, every terrain "
+               "in one compiled batch). The controller "
                "is blind to the ground height; only contact sensing and the fall check measure "
                "from the local ground. ok = accepted, fell, else the mean speed of the last 5 s.",
                "", "| sequence | `--terrain` | " + " | ".join(f"{v:g} m/s" for v in speeds)
@@ -432,9 +435,11 @@ def write_report(out: Path, data: dict) -> None:
                "below (thousands of runs on draws nothing chose): the rows above, 50-150 runs "
                "each, move by a few runs between draws.", "", *at_scale_lines(L["policy"])]
     md += ["## What this does not measure", "",
-           "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (one "
-           "terrain per batch, one compile per terrain; `tests/test_robustness.py` checks that "
-           "the two agree over a 3 cm step), but no terrain sweep ran on MJX.",
+           "- Step terrain is measured here in plain MuJoCo only; MJX runs it as well (each "
+           "environment its own ground in one compiled batch; `tests/test_robustness.py` "
+           "checks that the two agree over a 3 cm step, stairs, kerbs and rough ground, to "
+           "centimetres: their height-field collisions pick contacts differently), but no "
+           "terrain sweep ran on MJX.",
            "- The actuation delay is applied in whole 4 ms control periods (`--delay-ms` is "
            "rounded), on top of the 2 ms by which both runners' kinematics already lag.",
            "- `ip_viable` is a level-ground point-mass model with an instantaneous push at the "

@@ -36,15 +36,18 @@ def _device_info() -> dict:
 
 
 def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None = None,
-                       repeats: int = 2) -> dict:
+                       repeats: int = 2, terrain=None) -> dict:
     """Closed-loop MJX rollout of ``batch`` environments (one parameter set, a grid of speeds
-    and slopes cycled over the batch) for ``duration`` simulated seconds."""
+    and slopes cycled over the batch) for ``duration`` simulated seconds; ``terrain`` (a
+    :class:`mjx_walk.terrain.Terrain`): each environment on its own ground of it (random kinds:
+    environment i draws seed i), the height-field model."""
     import jax
     import jax.numpy as jnp
 
     from mjx_walk import rollout
+    from mjx_walk import terrain as T
 
-    sim = rollout.Sim(spec)
+    sim = rollout.Sim(spec, terrain=terrain)
     fn = rollout.make_batch_rollout(sim, duration)
     speeds = np.linspace(0.4, 1.6, 7)
     slopes = np.linspace(-5, 5, 5)
@@ -56,6 +59,8 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
     args = ({k: jnp.asarray(a[None], jnp.float32) for k, a in P.default_params().items()},
             scenario.Scenario(*[jnp.asarray(np.asarray(x)) for x in scn]),
             jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
+    if sim.uneven:
+        args += (jnp.asarray(T.profiles(sim.terrain, np.arange(batch)), jnp.float32),)
     t0 = time.perf_counter()
     compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t0
@@ -73,6 +78,8 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
            "realtime_factor": batch * duration / best, "fell_fraction": fell,
            "iterations": s.iterations, "ls_iterations": s.ls_iterations,
            "model_hash": robot.model_hash(s)}
+    if sim.uneven:
+        rec["terrain"] = sim.terrain.spec
     rec.update(_device_info())
     return rec
 
@@ -222,15 +229,19 @@ def _mj_step_replay(runner, params: dict, scn, duration: float) -> float:
 def run(sizes: list[int], duration: float, *, peers: bool = False,
         cpu_runner: bool = False, levers: bool = False,
         peer_sizes: list[int] | None = None, lever_size: int | None = None,
-        spec: robot.RobotSpec | None = None, physics: bool = True) -> Iterator[dict]:
+        spec: robot.RobotSpec | None = None, physics: bool = True,
+        terrain=None) -> Iterator[dict]:
     """Yield one measurement dict per batch size (and per peer / lever when asked);
     ``physics``: after each closed-loop row its physics-only reference
     (:func:`physics_only_throughput`, with ``closed_loop_ratio``); ``spec``: the robot
-    (``--robot``; default the shipped one)."""
+    (``--robot``; default the shipped one); ``terrain``: after each closed-loop row on the flat
+    floor, the same batch with every environment on its own ground of it (``--terrain``)."""
     base = spec or robot.RobotSpec()
     for b in sizes:
         closed = rollout_throughput(b, duration, spec)
         yield closed
+        if terrain is not None:
+            yield rollout_throughput(b, duration, spec, terrain=terrain)
         if physics:
             ref = physics_only_throughput(b, duration, spec)
             ref["closed_loop_ratio"] = closed["physics_steps_per_s"] / ref["physics_steps_per_s"]

@@ -230,6 +230,7 @@ def _replay(a) -> dict:
         from mjx_walk import cpu, video
 
         runner = cpu.Runner(spec, terrain=ter)
+        runner.set_ground(int(scn.seed))  # before a renderer uploads the height field
         if a.controller == "lipm":
             from mjx_walk.baseline.agent import LipmAgent
 
@@ -282,7 +283,7 @@ def _replay(a) -> dict:
                                  wall_s=time.perf_counter() - t0)
         from mjx_walk import terrain
 
-        result.update(terrain.record(ter))  # as cpu.replay_json
+        result.update(terrain.record(ter, int(scn.seed)))  # as cpu.replay_json
         trace = logs
     ids = None
     if outs["snapshots"] or outs["gif"]:
@@ -776,9 +777,10 @@ def cmd_bench(a) -> int:
         raise UsageError(f"--peer-batch must be a comma list of integers, got {a.peer_batch!r}") \
             from None
     spec = _robot_spec(a)
+    ter = _terrain_arg(a)
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
                          levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch,
-                         spec=spec, physics=not a.no_physics):
+                         spec=spec, physics=not a.no_physics, terrain=ter):
         print(json.dumps(rec), flush=True)
     return 0
 
@@ -811,8 +813,11 @@ def _robot_flag(p):
 
 def _terrain_flag(p):
     p.add_argument("--terrain", default=None,
-                   help="steps:H@X[,H@X...]: the ground steps up by H m (negative: down, "
-                        "|H| <= 0.1) at X m from the start (MJX: one terrain for the batch)")
+                   help="steps:H@X[,H@X...] (the ground steps up by H m, negative: down, "
+                        "|H| <= 0.1, at X m from the start), stairs:RISE,RUN,N[@X], "
+                        "kerbs:H[,SEED] (random steps, each run its own) or rough:A[,SEED] "
+                        "(smooth bumps 0..A m, each run its own); MJX: one compiled batch "
+                        "for every ground")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -954,6 +959,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
     p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")
     _robot_flag(p)
+    _terrain_flag(p)
     p.set_defaults(fn=cmd_bench)
     return ap
 

@@ -83,16 +83,30 @@ class Runner:
     """Holds one compiled model and data; :meth:`run` plays one scenario."""
 
     def __init__(self, spec: robot.RobotSpec | None = None, terrain=None):
-        """``terrain``: a :class:`mjx_walk.terrain.Terrain` (step terrain built into the model)
-        or None (flat)."""
+        """``terrain``: a :class:`mjx_walk.terrain.Terrain` (the floor a height field, each
+        run on the terrain's ground for its start seed) or None (the flat floor)."""
         from mjx_walk import terrain as T
 
         self.spec = spec or robot.RobotSpec()
         self.terrain = T.nonflat(terrain)
-        self.m, self.ground = T.load_model(spec, self.terrain)
+        self.m = T.load_model(spec, self.terrain is not None)
+        self._ground_seed, self.ground = None, None
         self.d = mujoco.MjData(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
         self.var = variation.CpuModelVariation(self.m)
+
+    def set_ground(self, seed: int) -> None:
+        """Write the terrain's ground for a run of start seed ``seed`` into the model (kept
+        while the seed, or a non-random terrain, stays the same)."""
+        if self.terrain is None:
+            return
+        key = int(seed) if self.terrain.random else 0
+        if key != self._ground_seed:
+            from mjx_walk import terrain as T
+
+            self.ground = self.terrain.profile(key)
+            T.set_ground(self.m, self.ground)
+            self._ground_seed = key
 
     def run(self, agent, scn: Scenario, duration: float, *, trace: bool = False,
             render_fn=None):
@@ -107,6 +121,7 @@ class Runner:
             agent = Descriptive(agent)
         scn = Scenario(**scalars(scn._asdict()))
         self.var.apply(scn.mass_scale, scn.friction)
+        self.set_ground(int(scn.seed))
         k_delay = int(scn.delay_steps)
         noisy = float(scn.obs_noise) != 0.0
         hist = variation.init_history(fnp) if k_delay else None
@@ -169,5 +184,5 @@ def replay_json(runner: Runner, agent, scn: Scenario, duration: float, *,
                           controller=controller, policy=policy, wall_s=summary["wall_s"])
     from mjx_walk import terrain
 
-    out.update(terrain.record(runner.terrain))
+    out.update(terrain.record(runner.terrain, int(np.asarray(scn.seed))))
     return out, tr

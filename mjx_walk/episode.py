@@ -105,13 +105,13 @@ def act(xp, p: dict, mc: robot.ModelConsts, cs, d, scn: Scenario, dt: float, *,
     info). ``noise_step`` (the control-step index, int): the controller sees the joint angles
     and rates with the scenario's ``obs_noise`` (:func:`mjx_walk.variation.noisy`); the returned
     ``obs`` is always the true state (for the metrics and the fall check). ``ground``: the
-    steps ``(xs, hs)`` (m) of a step terrain (:func:`mjx_walk.terrain.ground_z`): contacts
-    and the fall check are measured from the ground under each point."""
+    ground profile (m) of uneven terrain (:func:`mjx_walk.terrain.ground_z`): contacts and the
+    fall check are measured from the ground under each point."""
     gz = None
     if ground is not None:
         from mjx_walk import terrain
 
-        gz = terrain.ground_z(xp, *ground)
+        gz = terrain.ground_z(xp, ground)
     obs = descriptors.observe(xp, mc, d, gz)
     seen = obs if noise_step is None else variation.noisy(xp, obs, scn.obs_noise, scn.seed,
                                                           noise_step)

@@ -146,7 +146,7 @@ def grid(speeds: Iterable[float] | None = None, slopes_deg: Iterable[float] | No
 def _finish(r: dict, terrain) -> dict:
     from mjx_walk import terrain as T
 
-    r.update(T.record(terrain))
+    r.update(T.record(T.nonflat(terrain), int(r.get("seed", 0))))
     r["accepted"] = metrics.acceptance(r)
     return r
 
@@ -162,6 +162,11 @@ def run_cells(params_P: dict, cells: Sequence[scenario.Scenario], duration: floa
 
     cells = list(cells)
     vary = any(not V.is_nominal(c) for c in cells)
+    from mjx_walk import terrain as T
+
+    terrain = T.nonflat(terrain)
+    if sim is None and terrain is not None:
+        sim = sim_of(None, terrain)
     if sim is not None and fn is None:
         fn = batch_fn(sim, duration, vary)
     # Batches padded to a multiple of PAD (repeats of the first run, dropped after): sweeps of
@@ -255,13 +260,20 @@ def cpu_map(fn: Callable, jobs: Sequence, workers: int | None = None) -> list:
         return pool.map(fn, jobs, chunksize=1)
 
 
-@functools.lru_cache(maxsize=8)
 def sim_of(robot=None, terrain=None):
-    """The :class:`mjx_walk.rollout.Sim` of a robot spec (None: the shipped robot) and terrain,
-    built once per process (so the rollouts compiled for it are reused)."""
+    """The :class:`mjx_walk.rollout.Sim` of a robot spec (None: the shipped robot), uneven
+    (a height-field floor) where ``terrain`` is not flat, built once per process (so the
+    rollouts compiled for it are reused: every uneven terrain shares one Sim)."""
+    from mjx_walk import terrain as T
+
+    return _sim(robot, T.nonflat(terrain) is not None)
+
+
+@functools.lru_cache(maxsize=8)
+def _sim(robot, uneven: bool):
     from mjx_walk import rollout
 
-    return rollout.Sim(robot, terrain=terrain)
+    return rollout.Sim(robot, uneven=uneven)
 
 
 def run(params: dict, sweep: Sweep, *, backend: str = "mjx", policy: str = "",
@@ -274,7 +286,7 @@ def run(params: dict, sweep: Sweep, *, backend: str = "mjx", policy: str = "",
     if backend == "mjx":
         if mlp is not None:
             raise ValueError("a descriptive+mlp policy runs on the cpu backend only")
-        sim = None if robot is None else sim_of(robot, sweep.terrain)
+        sim = None if robot is None and sweep.terrain is None else sim_of(robot, sweep.terrain)
         return run_population({k: np.asarray(v)[None] for k, v in params.items()}, sweep,
                               policy=policy, sim=sim)[0]
     if backend != "cpu":

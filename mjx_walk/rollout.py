@@ -7,8 +7,10 @@ over policy parameters x scenarios, reduced to per-episode metrics on device.
   state is discarded and the environment marked fallen, so a diverged environment never
   contaminates the others (vmapped environments share no arithmetic).
 * The controller and metric code are the same functions the CPU runner calls, under jax.numpy.
-* Step terrain (:mod:`mjx_walk.terrain`) is part of the model (its geoms), so one terrain per
-  :class:`Sim` and compile; the flat floor (no terrain) compiles exactly the rollout without it.
+* Uneven ground (:mod:`mjx_walk.terrain`) is data: a :class:`Sim` built ``uneven`` has a
+  height-field floor whose heights each environment carries (its own profile, written into its
+  model inside the vmap), so one compiled rollout runs a batch of different grounds; the flat
+  floor (no terrain) compiles exactly the rollout without it.
 """
 
 from __future__ import annotations
@@ -30,16 +32,24 @@ from mjx_walk.scenario import Scenario
 class Sim:
     """The compiled robot on device: mjx.Model, index tables, initial states.
 
-    ``terrain``: a :class:`mjx_walk.terrain.Terrain` built into the model (its geoms: one
-    compile per terrain) and sensed through ``ground``, as in :class:`mjx_walk.cpu.Runner`;
+    ``terrain``: a non-flat :class:`mjx_walk.terrain.Terrain` (or ``uneven=True``) makes the
+    floor a height field: the batch rollout then takes one ground profile per environment
+    (:meth:`grounds` draws them from ``terrain``), sensed as in :class:`mjx_walk.cpu.Runner`;
     None (or no steps) is the flat floor and today's model and compiled rollout."""
 
-    def __init__(self, spec: robot.RobotSpec | None = None, terrain: T.Terrain | None = None):
+    def __init__(self, spec: robot.RobotSpec | None = None, terrain: T.Terrain | None = None,
+                 *, uneven: bool = False):
         self.spec = spec or robot.RobotSpec()
         self.terrain = T.nonflat(terrain)
-        self.m, self.ground = T.load_model(spec, self.terrain)
+        self.uneven = bool(uneven) or self.terrain is not None
+        self.m = T.load_model(spec, self.uneven)
         self.mx = mjx.put_model(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
+
+    def grounds(self, scn: Scenario, terrain: T.Terrain | None = None) -> np.ndarray:
+        """(S, NCOL) ground profiles of a scenario batch on ``terrain`` (default this Sim's),
+        each run's from its start seed (:func:`mjx_walk.terrain.profiles`)."""
+        return T.profiles(terrain or self.terrain, np.asarray(scn.seed).reshape(-1))
 
     def initial_states(self, scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
         """(S, 9) qpos and qvel for a scenario batch (computed on the host, as on CPU)."""
@@ -79,8 +89,8 @@ def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data,
     scenario's observation noise; ``hist`` ((MAX_DELAY_STEPS + 1, 6) torque history,
     :func:`mjx_walk.variation.init_history`) turns on its actuation delay, and then the result
     has a 7th element, the next history. ``ctrl`` is the command; ``d_next.ctrl`` what acted.
-    ``ground``: the step terrain's ``(xs, hs)`` (:attr:`Sim.ground`, as jax arrays) for
-    :func:`mjx_walk.episode.act` (``mx`` must be the model built with that terrain).
+    ``ground``: the environment's ground profile (:mod:`mjx_walk.terrain`, a jax array) for
+    :func:`mjx_walk.episode.act` (``mx`` must carry it: :func:`with_ground`).
     """
     obs, ctrl, cs2, info = episode.act(jnp, p, mc, cs, d, scn, dt, noise_step=step,
                                        ground=ground)
@@ -96,23 +106,33 @@ def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data,
     return obs, ctrl, cs2, info, d2, finite
 
 
+def with_ground(mx: mjx.Model, prof) -> mjx.Model:
+    """``mx`` (a height-field model) with the ground profile ``prof`` (traceable: inside the
+    vmapped episode each environment gets its own ground)."""
+    return mx.replace(hfield_data=T.hfield_data(jnp.asarray(prof, jnp.float32)))
+
+
 def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = False
                ) -> Callable:
-    """``f(params, scn, qpos0, qvel0) -> (summary, acc[, log])`` for ONE environment (vmap it).
+    """``f(params, scn, qpos0, qvel0[, ground]) -> (summary, acc[, log])`` for ONE environment
+    (vmap it); an uneven :class:`Sim` takes the environment's ground profile (NCOL,).
 
     ``log_every > 0`` also returns the CoM x and forward speed every ``log_every`` control steps.
     ``vary=True`` applies the scenario's model and sensing variations (mass scale, friction,
     delay, observation noise: :mod:`mjx_walk.variation`), each environment its own; with the
     default False they are ignored (mass scale still scales the slope force) and the compiled
-    rollout is today's. A :class:`Sim` with a terrain senses its ground every control step.
+    rollout is today's. An uneven :class:`Sim` senses its ground every control step.
     """
-    mx, mc = sim.mx, sim.mc
-    ground = (None if sim.ground is None
-              else tuple(jnp.asarray(a, jnp.float32) for a in sim.ground))
+    mx0, mc = sim.mx, sim.mc
     dt = float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS
     n = int(round(duration / dt))
 
-    def run(p, scn, qpos0, qvel0):
+    def run(p, scn, qpos0, qvel0, prof=None):
+        if sim.uneven:
+            ground = jnp.asarray(prof, jnp.float32)
+            mx = with_ground(mx0, ground)
+        else:
+            ground, mx = None, mx0
         mxv = variation.vary_mjx(mx, scn.mass_scale, scn.friction) if vary else mx
         d = mjx.make_data(mxv).replace(qpos=qpos0, qvel=qvel0)
         d = mjx.forward(mxv, d)
@@ -151,7 +171,8 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = Fa
 
 def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
                        jit: bool = True, vary: bool = False) -> Callable:
-    """``f(params_P, scn_S, qpos_S, qvel_S) -> summary`` with (P, S) leading axes (jitted).
+    """``f(params_P, scn_S, qpos_S, qvel_S[, ground_S]) -> summary`` with (P, S) leading axes
+    (jitted; an uneven :class:`Sim`: ``ground_S`` (S, NCOL), each environment's profile).
 
     ``params_P``: parameter dict whose arrays have a leading population axis P;
     ``scn_S`` (:class:`Scenario` of arrays) and initial states have a leading scenario axis S.
@@ -160,32 +181,41 @@ def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
     ``vary=True``: each scenario's model and sensing variations apply (:func:`episode_fn`).
     """
     f = episode_fn(sim, duration, vary=vary)
-    over_scn = jax.vmap(lambda p, s, q, v: f(p, s, q, v)[0], in_axes=(None, 0, 0, 0))
-    fn = jax.vmap(over_scn, in_axes=(0, None, None, None))
+    k = 5 if sim.uneven else 4
+    over_scn = jax.vmap(lambda p, *a: f(p, *a)[0], in_axes=(None,) + (0,) * (k - 1))
+    fn = jax.vmap(over_scn, in_axes=(0,) + (None,) * (k - 1))
     if regions:
-        fn = jax.vmap(fn, in_axes=(0, 0, 0, 0))
+        fn = jax.vmap(fn, in_axes=(0,) * k)
     return jax.jit(fn) if jit else fn
 
 
 @functools.lru_cache(maxsize=4)
-def _cached(duration: float, vary: bool = False, terrain: T.Terrain | None = None):
-    sim = Sim(terrain=terrain)
+def _cached(duration: float, vary: bool = False, uneven: bool = False):
+    sim = Sim(uneven=uneven)
     return sim, make_batch_rollout(sim, duration, vary=vary)
 
 
 def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None = None,
              fn: Callable | None = None, vary: bool = False,
-             terrain: T.Terrain | None = None) -> dict:
+             terrain: T.Terrain | None = None, grounds: np.ndarray | None = None) -> dict:
     """Evaluate a population of parameter sets on a scenario batch; numpy (P, S) metrics.
-    ``vary=True`` applies the scenarios' model and sensing variations; ``terrain`` (one for
-    the whole batch) builds the model with that step terrain (ignored with ``sim`` and ``fn``,
-    which carry their own)."""
+    ``vary=True`` applies the scenarios' model and sensing variations. ``terrain``: each run on
+    its own profile of it (:meth:`Sim.grounds`; ``grounds`` (S, NCOL): those profiles given),
+    all in one uneven compiled rollout; with ``sim`` and ``fn``, ``terrain`` defaults to the
+    Sim's."""
+    uneven = T.nonflat(terrain) is not None or grounds is not None
     if sim is None or fn is None:
-        sim, fn = _cached(float(duration), bool(vary), T.nonflat(terrain))
+        sim, fn = _cached(float(duration), bool(vary), uneven)
     q, v = sim.initial_states(scn)
     scn_j = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])
     p_j = {k: jnp.asarray(np.asarray(a), dtype=jnp.float32) for k, a in params_P.items()}
-    out = fn(p_j, scn_j, jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
+    args = [p_j, scn_j, jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32)]
+    if sim.uneven:
+        g = sim.grounds(scn, T.nonflat(terrain)) if grounds is None else grounds
+        args.append(jnp.asarray(g, jnp.float32))
+    elif uneven:
+        raise ValueError("a terrain needs an uneven Sim (Sim(terrain=...) or uneven=True)")
+    out = fn(*args)
     return jax.tree_util.tree_map(np.asarray, out)
 
 
@@ -218,9 +248,9 @@ def touchdowns(params: dict, scns: list[Scenario], duration: float, *, vary: boo
 
 
 @functools.lru_cache(maxsize=4)
-def _replay_fn(duration: float, log_every: int, vary: bool = False,
-               terrain: T.Terrain | None = None, spec: robot.RobotSpec | None = None):
-    sim = Sim(spec, terrain=terrain)
+def _replay_fn(duration: float, log_every: int, vary: bool = False, uneven: bool = False,
+               spec: robot.RobotSpec | None = None):
+    sim = Sim(spec, uneven=uneven)
     return sim, jax.jit(episode_fn(sim, duration, log_every=log_every, vary=vary))
 
 
@@ -235,14 +265,17 @@ def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5, *,
            vary: bool = False, terrain: T.Terrain | None = None,
            spec: robot.RobotSpec | None = None):
     """One scenario through MJX: (summary, acc, logs) as numpy (``vary``: apply its model and
-    sensing variations; ``terrain``: on that step terrain; ``spec``: the robot, default the
-    shipped one)."""
-    sim, fn = _replay_fn(float(duration), log_every, bool(vary), T.nonflat(terrain), spec)
+    sensing variations; ``terrain``: on its ground for this run's seed; ``spec``: the robot,
+    default the shipped one)."""
+    terrain = T.nonflat(terrain)
+    sim, fn = _replay_fn(float(duration), log_every, bool(vary), terrain is not None, spec)
     q, v = sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
     p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
     s = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])
-    summary, acc, (cx, vx) = fn(p, s, jnp.asarray(q[0], jnp.float32),
-                                jnp.asarray(v[0], jnp.float32))
+    args = [p, s, jnp.asarray(q[0], jnp.float32), jnp.asarray(v[0], jnp.float32)]
+    if terrain is not None:
+        args.append(jnp.asarray(terrain.profile(int(np.asarray(scn.seed))), jnp.float32))
+    summary, acc, (cx, vx) = fn(*args)
     summary = jax.tree_util.tree_map(np.asarray, summary)
     acc = jax.tree_util.tree_map(np.asarray, acc)
     dt = float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS * log_every

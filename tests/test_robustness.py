@@ -229,17 +229,33 @@ def test_terrain_geometry_where_the_spec_says():
 
     t = terrain.parse("steps:0.05@2,-0.03@4,-0.04@6.5")
     r = cpu.Runner(terrain=t)
+    r.set_ground(0)
     m, d = r.m, r.d
     d.qpos[0] = -100.0  # the robot out of the way of the rays
     mujoco.mj_forward(m, d)
-    for x, h in ((0.0, 0.0), (1.99, 0.0), (2.01, 0.05), (3.99, 0.05), (4.01, 0.02), (6.49, 0.02),
-                 (6.51, -0.02), (50.0, -0.02)):
+    prof = t.profile(0)
+    # each step's face is a one-cell ramp (terrain.DX) ending at its X
+    for x, h in ((0.0, 0.0), (1.97, 0.0), (1.99, 0.025), (2.01, 0.05), (3.97, 0.05),
+                 (4.01, 0.02), (6.47, 0.02), (6.51, -0.02), (40.0, -0.02)):
         gid = np.zeros(1, np.int32)
         dist = mujoco.mj_ray(m, d, np.array([x, 0.0, 2.0]), np.array([0.0, 0.0, -1.0]), None,
                              1, -1, gid)
-        assert 2.0 - dist == pytest.approx(h, abs=1e-9), x
-        assert terrain.height(np, *t.arrays(), x) == pytest.approx(h, abs=1e-12)
+        assert 2.0 - dist == pytest.approx(h, abs=1e-6), x
+        assert terrain.height(np, prof, x) == pytest.approx(h, abs=1e-9)
     assert t.spec == "steps:0.05@2,-0.03@4,-0.04@6.5"
+    # stairs spell out their steps; random kinds draw one ground per start seed, reproducibly
+    st = terrain.parse("stairs:0.04,0.5,3@1.5")
+    assert st.steps == ((0.04, 1.5), (0.04, 2.0), (0.04, 2.5))
+    assert st.spec == "stairs:0.04,0.5,3@1.5"
+    for kind in ("kerbs:0.05", "rough:0.05,7"):
+        k = terrain.parse(kind)
+        a, b = k.profile(1), k.profile(2)
+        np.testing.assert_array_equal(a, k.profile(1))
+        assert np.abs(a - b).max() > 0.01
+        assert np.abs(a).max() <= 0.1 + 1e-9 and np.all(a[terrain.GRID_X < 0.2] == 0.0)
+    ks = terrain.parse("kerbs:0.05").steps_of(1)
+    np.testing.assert_allclose(terrain.parse("kerbs:0.05").profile(1),
+                               terrain.Terrain(ks).profile(0))
 
 
 def test_terrain_walk_records_and_senses_the_ground(tmp_path):
@@ -267,26 +283,114 @@ def test_terrain_mjx_replay_matches_cpu(policy):
     scn = scenario.make(0.65, 0, None, "walking", 0)
     c, c_acc, tr = cpu.Runner(terrain=t).run(policy, scn, 4.0, trace=True)
     m, m_acc, _ = rollout.replay(policy, scn, 4.0, terrain=t)
-    assert rollout._replay_fn(4.0, 5, False, t)[0].terrain == t  # the cache keys on it
+    assert rollout._replay_fn(4.0, 5, False, True)[0].uneven  # the height-field model
     assert not c["fell"] and not bool(m["fell"])
     assert int(m["steps"]) == c["steps"]
     assert float(m["mean_speed"]) == pytest.approx(c["mean_speed"], rel=0.01)
-    assert float(m["distance"]) == pytest.approx(c["distance"], abs=1e-3)
+    # MuJoCo's and MJX's height-field collisions pick their contacts under a foot differently
+    # (plain MuJoCo: one per prism the sphere touches, 4-5; MJX: up to 4 of its own), so the
+    # two walks agree to centimetres, not to the plane's micrometres (measured here: 3 mm in
+    # distance, 7 mm in footholds after 4 s)
+    assert float(m["distance"]) == pytest.approx(c["distance"], abs=1e-2)
     n = c["steps"]
     fc = np.asarray(c_acc.td_foot)[:n]
-    np.testing.assert_allclose(np.asarray(m_acc.td_foot)[:n], fc, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(m_acc.td_foot)[:n], fc, atol=2e-2)
     assert (fc > 1.05).sum() >= 2  # touchdowns on the step
     # the feet past the step stand on its top: the lowest heel/toe sphere centre (r = 0.02 m;
     # the soft contact lets it sink up to ~14 mm, as on the floor) is above the step's top
     g = tr.geom.reshape(-1, 3)  # every heel/toe sphere centre at every control step
     on = g[g[:, 0] > 1.1, 2]
     assert len(on) and 0.03 < on.min() < 0.05
-    # the step changed the walk (an MJX run that ignored it would not match)
+    # the step changed the walk by more than the two runners differ on it (an MJX run that
+    # ignored it would not match)
     flat, _, _ = cpu.Runner().run(policy, scn, 4.0)
-    assert abs(flat["distance"] - c["distance"]) > 1e-2 or flat["steps"] != c["steps"]
+    assert abs(float(m["distance"]) - c["distance"]) < 0.5 * abs(flat["distance"] - c["distance"])
+    # every other kind runs in the same compiled program and agrees with plain MuJoCo too
+    for spec in ("rough:0.05", "kerbs:0.05", "stairs:-0.04,0.6,4@1.2"):
+        t = terrain.parse(spec)
+        c, c_acc, _ = cpu.Runner(terrain=t).run(policy, scn, 4.0)
+        m, m_acc, _ = rollout.replay(policy, scn, 4.0, terrain=t)
+        assert bool(m["fell"]) == c["fell"] and abs(int(m["steps"]) - c["steps"]) <= 1, spec
+        # measured here: 1-2 cm in distance, 2-4 cm in footholds after 4 s
+        assert float(m["distance"]) == pytest.approx(c["distance"], abs=5e-2), spec
+        n = min(c["steps"], int(m["steps"]))
+        np.testing.assert_allclose(np.asarray(m_acc.td_foot)[:n], np.asarray(c_acc.td_foot)[:n],
+                                   atol=8e-2, err_msg=spec)
+
+
+def test_each_environment_of_a_batch_has_its_own_ground():
+    """Two environments of ONE vmapped MJX call, the same standing robot on two grounds (1 and
+    2.5 cm high under its feet): the feet's contact distances differ by the 1.5 cm, and
+    plain MuJoCo with each profile written into its model gives the same distances."""
+    import jax
+    import mujoco
+    from mujoco import mjx
+
+    from mjx_walk import episode, rollout, terrain
+
+    sim = rollout.Sim(uneven=True)
+    scn = scenario.make(0.6, 0, None, "rest", 0)
+    q, v = episode.initial_state(scn, sim.spec)
+    # both grounds just above the standing feet (in contact, less than a sphere radius deep):
+    # 1.0 and 2.5 cm from x = -0.5 m on
+    profs = np.stack([np.where(terrain.GRID_X > -0.5, h, 0.0) for h in (0.010, 0.025)])
+    d0 = mjx.make_data(sim.mx).replace(qpos=jax.numpy.asarray(q, jax.numpy.float32))
+
+    @jax.jit
+    @jax.vmap
+    def dists(prof):
+        d = mjx.forward(rollout.with_ground(sim.mx, prof), d0)
+        return d._impl.contact.dist if hasattr(d, "_impl") else d.contact.dist
+
+    got = np.asarray(dists(jax.numpy.asarray(profs, jax.numpy.float32)))
+    assert got.shape[0] == 2
+    lo = got.min(axis=1)
+    assert lo[0] < 0.0 and lo[1] == pytest.approx(lo[0] - 0.015, abs=1e-3)
+    m = terrain.load_model(None, True)
+    d = mujoco.MjData(m)
+    for i, prof in enumerate(profs):
+        terrain.set_ground(m, prof)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        assert d.ncon >= 2
+        assert d.contact.dist[:d.ncon].min() == pytest.approx(lo[i], abs=1e-3)
+
+
+def test_es_fitness_sees_each_scenarios_ground(policy):
+    """An ES config with ``terrain`` (a tune stage's or train-es's): every scenario carries its
+    own ground (the spec's profile; kerbs: the run's own draw) into the one compiled fitness,
+    as an argument: a 10 cm kerb in the way scores below the same runs on flat ground."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_walk import terrain
+    from mjx_walk.optim import es, problem
+
+    cfg = es.validate(dict(es.PRESETS["quick"], popsize=2, generations=1, duration=1.5,
+                           speeds=[1.2], seeds=2, tune=["st_knee"], terrain="kerbs:0.1,4"))
+    prob = problem.Problem(cfg, policy)
+    assert prob.sim.uneven
+    (g,) = prob._ground
+    seeds = np.asarray(prob.scn.seed)
+    assert g.shape == (1, seeds.size, terrain.NCOL) and len(set(seeds.tolist())) == 2
+    k = terrain.parse("kerbs:0.1,4")
+    for i, sd in enumerate(seeds):
+        np.testing.assert_allclose(np.asarray(g[0, i]), k.profile(int(sd)), atol=1e-6)
+    with pytest.raises(ValueError, match="--terrain"):
+        es.validate(dict(cfg, terrain="hills:1"))
+    cfg = dict(cfg, terrain="steps:0.1@0.3")
+    prob = problem.Problem(cfg, policy)
+    f = jax.jit(prob._evaluate)  # one program for both grounds
+    z = jnp.zeros((1, 2, prob.dim), jnp.float32)
+    kerb, _ = f(z, prob._ground)
+    flat, _ = f(z, (jnp.zeros_like(prob._ground[0]),))
+    assert float(flat[0, 0]) > float(kerb[0, 0]) + 0.1, (float(flat[0, 0]), float(kerb[0, 0]))
+    assert f._cache_size() == 1
 
 
 def test_terrain_mjx_grid_records_it(tmp_path):
+    from mjx_walk import terrain
+
     out = tmp_path / "g.json"
     assert cli.main(["grid", "--backend", "mjx", "--speeds", "0.65", "--slopes", "0",
                      "--duration", "2", "--terrain", "steps:0.03@1.0", "--json", str(out)]) == 0
@@ -294,6 +398,15 @@ def test_terrain_mjx_grid_records_it(tmp_path):
     assert r["backend"] == "mjx" and r["terrain"] == "steps:0.03@1"  # Terrain.spec
     assert r["terrain_steps"] == [{"height_m": 0.03, "at_m": 1.0}]
     assert not r["fell"] and r["steps"] >= 2
+    # a random kind: each run its own draw, recorded (kerbs: that run's steps)
+    assert cli.main(["grid", "--backend", "mjx", "--speeds", "0.65", "--slopes", "0",
+                     "--seeds", "2", "--duration", "2", "--terrain", "kerbs:0.05,3",
+                     "--json", str(out)]) == 0
+    a, b = json.loads(out.read_text())
+    assert a["terrain"] == b["terrain"] == "kerbs:0.05,3"
+    want = [[{"height_m": h, "at_m": x} for h, x in terrain.parse("kerbs:0.05,3").steps_of(k)]
+            for k in (0, 1)]
+    assert [a["terrain_steps"], b["terrain_steps"]] == want and want[0] != want[1]
 
 
 def test_grid_draw_seed_gives_each_run_its_draw_from_that_seed(tmp_path):
@@ -318,6 +431,11 @@ def test_grid_draw_seed_gives_each_run_its_draw_from_that_seed(tmp_path):
     (["replay", "--terrain", "steps:0.05", "--backend", "mjx"], "is not H@X"),
     (["grid", "--terrain", "steps:-0.2@2", "--backend", "mjx"], "|H| <= 0.1"),
     (["replay", "--terrain", "steps:0.05@2", "--controller", "lipm"], "--controller descriptive"),
+    (["replay", "--terrain", "rough:0.5"], "rough size must be in"),
+    (["replay", "--terrain", "kerbs:0.05,-1"], "seed must be a whole number"),
+    (["replay", "--terrain", "stairs:0.05,0.1,3"], "RUN must be >= 0.2"),
+    (["replay", "--terrain", "stairs:0.1,0.5,12"], "within +-0.9 m"),
+    (["replay", "--terrain", "hills:0.1"], "--terrain must be steps:"),
     (["replay", "--mass-scale", "3"], "--mass-scale must be in"),
     (["replay", "--friction", "nan"], "finite"),
     (["replay", "--delay-ms", "-4"], "--delay-ms must be in"),

@@ -41,6 +41,9 @@ from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc
 
 STRATEGIES = ("CMA_ES", "Open_ES", "SNES")
 KNOT_KEYS = ("knots", "first_seed")  # config keys of regions "knot", optional on any preset
+# Optional on any preset: "terrain", a --terrain spec: every scenario on its own ground of it
+# (random kinds: drawn from the run's start seed), in the same one batched call.
+OPTIONAL_KEYS = KNOT_KEYS + ("terrain",)
 
 PRESETS: dict[str, dict] = {
     # The paper's grid on the GPU: 10 speeds x 5 slopes x 2 seeds (one pushed), 10 s episodes.
@@ -127,7 +130,7 @@ def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
     if not isinstance(over, dict):
         raise ValueError("a config file must hold a JSON object")
     cfg = copy.deepcopy(PRESETS[over.pop("base", "grid")])
-    unknown = set(over) - set(cfg) - set(KNOT_KEYS)
+    unknown = set(over) - set(cfg) - set(OPTIONAL_KEYS)
     if unknown:
         raise ValueError(f"unknown config keys {sorted(unknown)}")
     cfg.update(over)
@@ -157,6 +160,10 @@ def validate(cfg: dict) -> dict:
         raise ValueError("midpoints needs regions 'speed'")
     if cfg["variation"]:
         cfg["variation"] = variation.validate_sample_spec(cfg["variation"], int(cfg["seeds"]))
+    if cfg.get("terrain"):
+        from mjx_walk import terrain
+
+        terrain.parse(str(cfg["terrain"]))  # ValueError with one line
     unknown = set(cfg["weights"]) - set(F.TERMS)
     if unknown:
         raise ValueError(f"unknown fitness terms {sorted(unknown)}; known: {sorted(F.TERMS)}")

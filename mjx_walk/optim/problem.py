@@ -14,6 +14,7 @@ import numpy as np
 
 from mjx_walk import params as P
 from mjx_walk import policy_io, rollout, scenario, variation
+from mjx_walk import terrain as T
 from mjx_walk.optim import fitness as F
 
 
@@ -167,6 +168,8 @@ class Problem:
     ``regions: "knot"``: one region per speed x slope knot (:func:`knot_regions`), searching
     that knot's numbers on the cells it moves (:func:`knot_scenarios`).
     The search space is normalised: ``x = clip(x0 + z * scale, low, high)``.
+    ``terrain`` (a ``--terrain`` spec): every scenario on its own ground of it, drawn from its
+    start seed (:func:`mjx_walk.terrain.profiles`), in the same batched call.
     """
 
     def __init__(self, cfg: dict, base: dict | None = None, sim: rollout.Sim | None = None):
@@ -186,6 +189,9 @@ class Problem:
         else:
             self.idx = np.arange(self.x0.size)[None, :]
         self.n_regions, self.dim = self.idx.shape
+        self.terrain = T.nonflat(T.parse(cfg["terrain"])) if cfg.get("terrain") else None
+        if self.terrain is not None and (sim is None or not sim.uneven):
+            sim = rollout.Sim(sim.spec if sim is not None else None, uneven=True)
         self.sim = sim or rollout.Sim()
         self.duration = float(cfg["duration"])
         self.scn = scenarios_of(cfg)
@@ -199,6 +205,9 @@ class Problem:
         self._v = jnp.asarray(v.reshape(shape + (-1,)), jnp.float32)
         self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape))
                                         for x in self.scn])
+        self._ground = ((jnp.asarray(T.profiles(self.terrain, self.scn.seed)
+                                     .reshape(shape + (-1,)), jnp.float32),)
+                        if self.sim.uneven else ())
         self._rollout = rollout.make_batch_rollout(self.sim, self.duration, regions=True,
                                                    jit=False, vary=self.vary)
         self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
@@ -237,15 +246,28 @@ class Problem:
     def sharded_evaluate(self, sharding=None):
         """``jit(evaluate)``, with the population axis of z split over ``sharding``'s devices
         (P must be a multiple of the device count). Results equal one device's up to float
-        reassociation: candidates are independent, so nothing is reduced across devices."""
+        reassociation: candidates are independent, so nothing is reduced across devices. The
+        scenarios' grounds (uneven terrain) are an argument of the program, not a constant
+        baked into it."""
+        g = self._ground
         if sharding is None:
-            return jax.jit(self.evaluate)
-        out = jax.sharding.NamedSharding(sharding.mesh, jax.sharding.PartitionSpec(None, "pop"))
-        return jax.jit(self.evaluate, in_shardings=(sharding,), out_shardings=(out, out))
+            f = jax.jit(self._evaluate)
+        else:
+            from jax.sharding import NamedSharding, PartitionSpec
+
+            out = NamedSharding(sharding.mesh, PartitionSpec(None, "pop"))
+            rep = NamedSharding(sharding.mesh, PartitionSpec())
+            f = jax.jit(self._evaluate, in_shardings=(sharding, rep), out_shardings=(out, out))
+        return lambda z: f(z, g)
 
     def evaluate(self, z):
         """(fitness (R, P), per-term means dict of (R, P)) for z of shape (R, P, D), on device."""
-        summary = self._rollout(self.params_of(z), self._scn, self._q, self._v)
+        return self._evaluate(z, self._ground)
+
+    def _evaluate(self, z, ground: tuple):
+        """:meth:`evaluate` on the grounds ``ground`` (``()`` flat, else ``(profiles (R, S',
+        NCOL),)``)."""
+        summary = self._rollout(self.params_of(z), self._scn, self._q, self._v, *ground)
         t = F.terms(summary, self._scn.speed[:, None, :], self.duration)
         return F.aggregate(t, self.weights, axis=-1)
 
