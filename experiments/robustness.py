@@ -5,7 +5,8 @@
    range and all drawn at random per run (mass x0.85-1.15, friction 0.5-1.2, 8 ms actuation
    delay, 0.02 rad observation noise);
 3. 60 s walks on every grid cell;
-4. step-ups and step-downs of up to 5 cm at 0.6-1.2 m/s (``--terrain``, plain MuJoCo);
+4. step-ups and step-downs of up to 5 cm at 0.6-1.2 m/s (``--terrain``, plain MuJoCo), and
+   random kerbs and rough ground (each run its own) at 0.4-1.4 m/s from both starts;
 5. the policy for a robot of known 8 ms actuation latency (``checkpoints/latency_8ms.npz``:
    its latency predictor, with the Smith term, set to 8 ms) under section 2's combined
    variation and under delays that are not its latency, and its at-scale counts
@@ -13,7 +14,7 @@
    ``experiments/grid_counts.py`` from ``experiments/gpu_eval.sh`` grids).
 
     python experiments/robustness.py [--policy checkpoints/default.npz] [--out experiments/results]
-        [--only basins,variations,long,terrain,latency] [--reuse] [--workers 2]
+        [--only basins,variations,long,terrain,terrain_random,latency] [--reuse] [--workers 2]
         [--latency-policy checkpoints/latency_8ms.npz]
 
 Each section is saved as soon as it finishes under ``OUT/robustness_parts/`` (a local cache,
@@ -201,6 +202,25 @@ def section_terrain(policy: str, workers: int) -> dict:
     return {"terrain": out}
 
 
+# Issue 44's measure of the controller on uneven ground: random sequences (each run its own
+# ground, drawn from its start seed) at 0.4-1.4 m/s from both starts, 20 s.
+TERRAIN_RANDOM = {"kerbs +-5 cm": "kerbs:0.05", "rough ground 0-5 cm": "rough:0.05"}
+TERRAIN_RANDOM_FLAGS = ["--speeds", "0.4:1.4:0.2", "--slopes", "0", "--start", "both",
+                        "--seeds", "17"]
+TERRAIN_RANDOM_DURATION = 20.0
+
+
+def section_terrain_random(policy: str, workers: int) -> dict:
+    out = {}
+    for name, spec in TERRAIN_RANDOM.items():
+        print(f"  random terrain {name}", flush=True)
+        runs, wall = run_grid(policy, ["--terrain", spec, *TERRAIN_RANDOM_FLAGS],
+                              TERRAIN_RANDOM_DURATION, workers)
+        out[name] = {"terrain": spec, "duration_s": TERRAIN_RANDOM_DURATION, "wall_s": wall,
+                     "success": _success(runs), "runs": runs}
+    return {"terrain_random": out}
+
+
 def section_latency(policy: str, workers: int, latency_policy: str = LATENCY_POLICY) -> dict:
     """Section 5: ``latency_policy`` (not ``policy``) under :data:`LATENCY_VARIATIONS`."""
     out = _variation_grids(latency_policy, LATENCY_VARIATIONS, workers, "latency policy,")
@@ -208,9 +228,10 @@ def section_latency(policy: str, workers: int, latency_policy: str = LATENCY_POL
 
 
 SECTION_KEYS = {"basins": "basins", "variations": "variations", "long": "long",
-                "terrain": "terrain", "latency": "latency"}
+                "terrain": "terrain", "terrain_random": "terrain_random", "latency": "latency"}
 SECTIONS = {"basins": section_basins, "variations": section_variations, "long": section_long,
-            "terrain": section_terrain, "latency": section_latency}
+            "terrain": section_terrain, "terrain_random": section_terrain_random,
+            "latency": section_latency}
 
 
 # ---- report ------------------------------------------------------------------------------------
@@ -407,6 +428,21 @@ def write_report(out: Path, data: dict) -> None:
                "without a fall.", ""]
     else:
         md += ["## Step terrain", "", "Not measured in this report.", ""]
+    if data.get("terrain_random"):
+        R = data["terrain_random"]
+        md += ["## Random uneven ground", "",
+               f"Each run on its own ground (drawn from its start seed): "
+               f"`{' '.join(TERRAIN_RANDOM_FLAGS)}`, {TERRAIN_RANDOM_DURATION:g} s, plain "
+               "MuJoCo. kerbs: a step of uniform(-5, +5) cm every 0.8-1.6 m from 1 m on, the "
+               "level within +-10 cm; rough: smooth bumps 0-5 cm (Playground's rough ground "
+               "height). Issue 44's target for the shipped policy: >= 90 % of runs.", "",
+               "| ground | `--terrain` | accepted | no fall | wall (s) |", "|---|---|---|---|---|"]
+        for name, v in R.items():
+            sc = v["success"]
+            md.append(f"| {name} | `{v['terrain']}` | {sc['accepted']}/{sc['runs']} "
+                      f"({sc['accepted_pct']:.0f} %) | {sc['no_fall']}/{sc['runs']} "
+                      f"({sc['no_fall_pct']:.0f} %) | {v['wall_s']:.0f} |")
+        md.append("")
     if data.get("latency"):
         L = data["latency"]
         md += ["## A policy for a robot of known latency (8 ms)", "",
