@@ -81,11 +81,15 @@ def observe(xp, mc: robot.ModelConsts, d, ground_z=None) -> Obs:
     # Lowest point of each capsule/sphere: centre height - |axis_z| * half-length - radius
     # (geom_xmat is (ngeom, 9) in MjData and (ngeom, 3, 3) in mjx.Data).
     gids = xp.asarray(mc.body_geom_ids)
-    axis_z = d.geom_xmat.reshape(-1, 9)[:, 8][gids]
-    low = (geom_xpos[:, 2][gids] - xp.abs(axis_z) * xp.asarray(mc.body_geom_half)
-           - xp.asarray(mc.body_geom_radius))
+    xmat = d.geom_xmat.reshape(-1, 9)
+    axis_z = xmat[:, 8][gids]
+    half = xp.asarray(mc.body_geom_half)
+    low = geom_xpos[:, 2][gids] - xp.abs(axis_z) * half - xp.asarray(mc.body_geom_radius)
     if ground_z is not None:
-        low = low - ground_z(geom_xpos[:, 0][gids])
+        # the ground under the lower end of the capsule's axis (under its centre, a shank
+        # whose ankle end stands before a kerb would read the kerb's height)
+        x_low = geom_xpos[:, 0][gids] - xp.where(axis_z < 0.0, -1.0, 1.0) * half * xmat[:, 2][gids]
+        low = low - ground_z(x_low)
         knee_z = knee_z - ground_z(xpos[:, 0][knee_ids])
         head_z = head_z - ground_z(hip[0])
     return Obs(

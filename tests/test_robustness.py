@@ -258,6 +258,34 @@ def test_terrain_geometry_where_the_spec_says():
                                terrain.Terrain(ks).profile(0))
 
 
+def test_body_clearance_measures_the_ground_under_each_capsules_lower_end():
+    """On uneven ground a body's clearance is its lowest point's height above the ground under
+    that point: tilted shanks whose lower ends stand before a 10 cm step that lies under their
+    centres are clear of the ground, not 6 cm into it."""
+    import mujoco
+
+    from mjx_walk import cpu, descriptors, terrain
+
+    r = cpu.Runner(terrain=terrain.parse("steps:0.1@1.05"))
+    r.set_ground(0)
+    m, d, mc = r.m, r.d, r.mc
+    d.qpos[:] = 0.0
+    d.qpos[0], d.qpos[1] = 1.0, -0.115
+    d.qpos[[3, 4, 6, 7]] = 0.6, 1.2, 0.6, 1.2  # both hips flexed, knees bent
+    mujoco.mj_forward(m, d)
+    want = np.inf
+    for i, g in enumerate(mc.body_geom_ids):
+        c, a = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)[:, 2]
+        end = min((c + mc.body_geom_half[i] * a, c - mc.body_geom_half[i] * a),
+                  key=lambda e: e[2])
+        want = min(want, end[2] - mc.body_geom_radius[i] - terrain.height(np, r.ground, end[0]))
+    shank = mc.body_geom_ids[3]
+    assert d.geom_xpos[shank, 0] > 1.07  # its centre over the step, its lower end before it
+    obs = descriptors.observe(np, mc, d, terrain.ground_z(np, r.ground))
+    assert obs.body_clearance == pytest.approx(want, abs=1e-9)
+    assert 0.02 < obs.body_clearance < 0.06
+
+
 def test_terrain_walk_records_and_senses_the_ground(tmp_path):
     """Over a 3 cm platform at 1.2 m/s: the JSON records the terrain, touchdowns on the platform
     are sensed (the foothold sequence continues past it), the robot does not fall. (At 1.0 m/s
