@@ -623,9 +623,14 @@ def cmd_train_es(a) -> int:
         from mjx_walk import evaluate
 
         sim = evaluate.sim_of(spec)
-    r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
-                    time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps,
-                    sim=sim)
+    try:
+        r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
+                        time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps,
+                        sim=sim)
+    except ValueError as e:
+        if str(e).startswith("--resume"):
+            raise UsageError(str(e)) from None
+        raise
     print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
     return 0
 
@@ -719,7 +724,12 @@ def cmd_train_ip(a) -> int:
             cfg = json.loads(Path(a.config).read_text())
         except (OSError, json.JSONDecodeError) as e:
             raise UsageError(f"--config: cannot read {a.config!r}: {e}") from None
-    rep = ip_rl.train_ip(a.out, config=cfg, seed=a.seed, resume=a.resume, quick=a.quick)
+    try:
+        rep = ip_rl.train_ip(a.out, config=cfg, seed=a.seed, resume=a.resume, quick=a.quick)
+    except ValueError as e:
+        if str(e).startswith("--resume"):
+            raise UsageError(str(e)) from None
+        raise
     # The learned tables in the controller's foot-placement slot: a full descriptive policy.
     from mjx_walk import ip_policy
     from mjx_walk.policy_io import save_policy

@@ -77,6 +77,15 @@ def test_resume_matches_uninterrupted(tiny_run, tmp_path):
     (cut / "report.json").unlink()
     resumed = ip_rl.train_ip(cut, config=TINY, seed=0, quick=True, resume=True, progress=False)
     np.testing.assert_allclose(resumed["rl_return"], report["rl_return"], rtol=1e-6)
+    # the run-folder convention of every train-* command: another config or seed is refused
+    saved = (cut / "config.json").read_text()
+    with pytest.raises(ValueError, match="--resume"):
+        ip_rl.train_ip(cut, config=dict(TINY, segments=3), seed=0, quick=True, resume=True,
+                       progress=False)
+    from mjx_walk import cli
+
+    assert cli.main(["train-ip", "--quick", "--out", str(cut), "--seed", "1", "--resume"]) == 2
+    assert (cut / "config.json").read_text() == saved  # nothing already written is lost
 
 
 @pytest.fixture(scope="module")
@@ -125,7 +134,7 @@ def test_learned_table_walks_on_the_robot(robot_run, tiny_run, uphill_run):
     slope axis held) falls or walks clearly slower."""
     out, report = robot_run
     assert report["target"] == str(policy_io.SHIPPED)
-    cfg = json.loads((out / "config.json").read_text())
+    cfg = json.loads((out / "config.json").read_text())["config"]
     assert len(cfg["target_gait"]["step_angle"]) == 10  # resolved: the run rebuilds from config
     old_ok = []
     for v in (0.65, 1.0):

@@ -532,16 +532,11 @@ def train_ip(
       source), ...
     """
     brax_compat.install()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     cfg = resolve_target(run_folder.merge(default_config(quick), config or {}))
-    if resume and (out / "config.json").exists():
-        # keys newer than the run take their defaults (a run without target_gait: the paper's)
-        cfg = run_folder.merge(default_config(quick), json.loads((out / "config.json").read_text()))
-    else:
-        resume = False
-    policy_io.atomic_write_text(out / "config.json", json.dumps({**cfg, "seed": seed}, indent=2))
-    cfg.pop("seed", None)
+    resume = resume and (Path(out_dir) / "config.json").exists()
+    # the run-folder convention of every train-* command: config.json ({config, seed}) first;
+    # --resume refuses a folder whose config or seed differ
+    out = run_folder.write_config(out_dir, cfg, seed, resume)
 
     t_start = time.time()
     sol = _dp_solution(cfg, out)
