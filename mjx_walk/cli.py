@@ -95,8 +95,9 @@ def _variation_values(a) -> dict:
     return {k: lo for k, (lo, _) in _variation_args(a).items()}
 
 
-def _terrain_arg(a):
-    """``--terrain`` -> a :class:`mjx_walk.terrain.Terrain` or None (flat), checked."""
+def _terrain_arg(a, speeds=None):
+    """``--terrain`` -> a :class:`mjx_walk.terrain.Terrain` or None (flat), checked (with
+    ``speeds``: that runs of them for ``--duration`` stay on the ground)."""
     text = getattr(a, "terrain", None)
     if text is None:
         return None
@@ -104,6 +105,8 @@ def _terrain_arg(a):
 
     try:
         t = terrain.parse(text)
+        if speeds is not None and terrain.nonflat(t) is not None:
+            terrain.check_reach(speeds, a.duration)
     except ValueError as e:
         raise UsageError(str(e)) from None
     if getattr(a, "controller", "descriptive") != "descriptive":
@@ -207,7 +210,7 @@ def _replay(a) -> dict:
     if a.controller == "lipm" and a.backend == "mjx":
         raise UsageError("--controller lipm runs on --backend cpu only (its QP is CPU code)")
     scn = _scenario_args(a)
-    ter = _terrain_arg(a)
+    ter = _terrain_arg(a, [a.speed])
     spec = _robot_spec(a)
     params, meta, kind = _load(a.policy, spec)  # neither imports MuJoCo
     if spec is not None and (kind != "descriptive" or a.controller != "descriptive"):
@@ -404,7 +407,7 @@ def _grid_sweep(a):
     _finite("duration", a.duration, 0.01, 3600.0)
     push = _push(a.push)
     var = _variation_args(a, ranges=True)
-    ter = _terrain_arg(a)
+    ter = _terrain_arg(a, speeds)
     spec = _robot_spec(a)
     params, meta, kind = _load(a.policy, spec)
     mlp = meta["mlp"] if kind == "descriptive+mlp" else None
@@ -787,7 +790,7 @@ def cmd_bench(a) -> int:
         raise UsageError(f"--peer-batch must be a comma list of integers, got {a.peer_batch!r}") \
             from None
     spec = _robot_spec(a)
-    ter = _terrain_arg(a)
+    ter = _terrain_arg(a, [1.6])  # bench cycles speeds 0.4-1.6 m/s
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
                          levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch,
                          spec=spec, physics=not a.no_physics, terrain=ter):

@@ -200,6 +200,19 @@ def parse(text: str) -> Terrain:
     return Terrain(kind=kind, values=(size, int(seed)))
 
 
+REACH = 1.15  # a run may walk this many times its command's distance (a fast start, a push)
+
+
+def check_reach(speeds, duration: float) -> None:
+    """ValueError (one line) if a run at any of ``speeds`` (m/s) for ``duration`` s could walk
+    off the end of the ground (:data:`X_MAX`; a run starts with its hip over x = 0)."""
+    v = float(np.max(np.abs(np.atleast_1d(speeds))))
+    far = REACH * v * float(duration) + 1.0
+    if far > X_MAX:
+        raise ValueError(f"--terrain: a {duration:g} s run at {v:g} m/s may walk {far:.0f} m; "
+                         f"the ground ends at {X_MAX:g} m (shorten --duration)")
+
+
 def height(xp, prof, x):
     """Ground height (m) at positions ``x`` on the profile ``prof`` (:data:`NCOL` heights at
     :data:`GRID_X`, or a batch of them): the straight line between samples, as the height

@@ -464,6 +464,8 @@ def test_grid_draw_seed_gives_each_run_its_draw_from_that_seed(tmp_path):
     (["replay", "--terrain", "stairs:0.05,0.1,3"], "RUN must be >= 0.2"),
     (["replay", "--terrain", "stairs:0.1,0.5,12"], "within +-0.9 m"),
     (["replay", "--terrain", "hills:0.1"], "--terrain must be steps:"),
+    (["grid", "--terrain", "rough:0.05", "--duration", "40"], "the ground ends at 48 m"),
+    (["replay", "--terrain", "kerbs:0.05", "--speed", "1.2", "--duration", "60"], "shorten"),
     (["replay", "--mass-scale", "3"], "--mass-scale must be in"),
     (["replay", "--friction", "nan"], "finite"),
     (["replay", "--delay-ms", "-4"], "--delay-ms must be in"),
