@@ -995,7 +995,24 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _persistent_compile_cache() -> None:
+    """JAX's persistent compilation cache on by default (issue 43: a fresh process loads a
+    program compiled before instead of compiling it again): ``$MJX_WALK_JAX_CACHE`` or
+    ``~/.cache/mjx_walk/jax``; ``MJX_WALK_JAX_CACHE=0`` turns it off, and a
+    ``JAX_COMPILATION_CACHE_DIR`` already set wins."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or os.environ.get("MJX_WALK_JAX_CACHE") == "0":
+        return
+    path = os.environ.get("MJX_WALK_JAX_CACHE") or str(Path.home() / ".cache" / "mjx_walk" / "jax")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    if "jax" in sys.modules:  # imported already (a library caller): the config, not the env
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", path)
+
+
 def main(argv: list[str] | None = None) -> int:
+    _persistent_compile_cache()
     try:
         argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
         a = build_parser().parse_args(argv)

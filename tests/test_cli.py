@@ -120,3 +120,28 @@ def test_export_ip_tables_per_slope(tmp_path, capsys, slope_table_files):
     capsys.readouterr()
     assert cli.main(["export", "--ip-tables", ",".join(files[::-1]), "--out", str(out)]) == 2
     assert "--ip-tables" in capsys.readouterr().err
+
+
+def test_cli_turns_the_persistent_compile_cache_on(monkeypatch, tmp_path):
+    """A fresh ``mjx-walk`` process loads programs compiled before (issue 43): the CLI points
+    JAX's persistent cache at ``$MJX_WALK_JAX_CACHE`` (default ``~/.cache/mjx_walk/jax``) unless
+    ``JAX_COMPILATION_CACHE_DIR`` is set or the variable is ``0``."""
+    import os
+
+    import jax
+
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+        monkeypatch.setenv("MJX_WALK_JAX_CACHE", "0")
+        cli._persistent_compile_cache()
+        assert "JAX_COMPILATION_CACHE_DIR" not in os.environ
+        monkeypatch.setenv("MJX_WALK_JAX_CACHE", str(tmp_path / "cache"))
+        cli._persistent_compile_cache()
+        assert os.environ["JAX_COMPILATION_CACHE_DIR"] == str(tmp_path / "cache")
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
+        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", "/elsewhere")
+        cli._persistent_compile_cache()  # a cache the caller set wins
+        assert os.environ["JAX_COMPILATION_CACHE_DIR"] == "/elsewhere"
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
