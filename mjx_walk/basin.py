@@ -173,6 +173,8 @@ def cells_json(spec: BasinSpec, results: list[dict], viable: np.ndarray) -> list
                 "impulse_ns": float(j), "phase": float(ph),
                 "survived": not bool(r["fell"]),
                 "recovery_steps": push.get("recovery_steps") if push else None,
+                "min_step_speed": push.get("min_step_speed") if push else None,
+                "max_step_time_s": push.get("max_step_time_s") if push else None,
                 "peak_speed": push.get("peak_speed") if push else None,
                 "push_start_s": push.get("start_s") if push else None,
                 "fall_time_s": r.get("fall_time_s"),
@@ -307,19 +309,40 @@ def measure_many(p: dict, specs: list[BasinSpec], *, backend: str = "cpu", polic
 RECOVER_STEPS = 4  # a push is recovered like a walker: back within 10 % within this many steps
 
 
+SLOW_STEP = 0.5  # a walker's recovery: no step slower than this fraction of the command ...
+LONG_STEP = 1.5  # ... and none longer than this many nominal step times
+
+
+def walker_recovered(cell: dict, speed_cmd: float, step_time_s: float | None) -> bool:
+    """A pushed run recovered like a walker: no fall, back within 10 % of the command within
+    :data:`RECOVER_STEPS` steps, and of the steps that end after the push none slower than
+    :data:`SLOW_STEP` x the command and none longer than :data:`LONG_STEP` x the unpushed
+    reference's step time (issue 44's definition)."""
+    rs = cell["recovery_steps"]
+    vmin, tmax = cell.get("min_step_speed"), cell.get("max_step_time_s")
+    if (not cell["survived"] or rs is None or rs > RECOVER_STEPS or vmin is None
+            or not step_time_s):
+        return False
+    return vmin >= SLOW_STEP * speed_cmd and tmax <= LONG_STEP * step_time_s
+
+
 def grid_summary(basins: list[dict], impulse: float = 20.0) -> dict:
     """Over a push sweep of several commands: of the cells (command x phase) with the push of
-    +-``impulse`` N s (the paper's 100 N x 0.2 s), how many survived and how many recovered
-    within :data:`RECOVER_STEPS` steps, forward and backward; and the commands without a
-    reference step."""
-    out = {"impulse_ns": impulse, "recover_steps": RECOVER_STEPS,
-           "commands": len(basins), "no_reference": sum(1 for b in basins if b.get("error"))}
+    +-``impulse`` N s (the paper's 100 N x 0.2 s), how many survived, how many recovered
+    within :data:`RECOVER_STEPS` steps, and how many recovered like a walker
+    (:func:`walker_recovered`), forward and backward; and the commands without a reference
+    step."""
+    out = {"impulse_ns": impulse, "recover_steps": RECOVER_STEPS, "slow_step": SLOW_STEP,
+           "long_step": LONG_STEP, "commands": len(basins),
+           "no_reference": sum(1 for b in basins if b.get("error"))}
     for name, sign in (("forward", 1.0), ("backward", -1.0)):
-        cs = [c for b in basins for c in b["cells"]
+        cs = [(b, c) for b in basins for c in b["cells"]
               if abs(c["impulse_ns"] - sign * impulse) < 1e-9]
-        rec = [c for c in cs if c["survived"] and c["recovery_steps"] is not None
+        rec = [c for _, c in cs if c["survived"] and c["recovery_steps"] is not None
                and c["recovery_steps"] <= RECOVER_STEPS]
-        out[name] = {"cells": len(cs), "survived": sum(c["survived"] for c in cs),
-                     "recovered": len(rec)}
+        walker = [c for b, c in cs if walker_recovered(
+            c, b["speed_cmd"], (b.get("reference") or {}).get("step_time_s"))]
+        out[name] = {"cells": len(cs), "survived": sum(c["survived"] for _, c in cs),
+                     "recovered": len(rec), "walker_recovered": len(walker)}
     return out
 

@@ -574,12 +574,14 @@ def _basin_grid(a, basin, params, imps, phases, var, rspec, outs) -> int:
     fw, bw = paper["forward"], paper["backward"]
     print(f"the {paper['impulse_ns']:g} N s push (reach in N s at every phase / best phase): "
           f"forward {fw['survived']}/{fw['cells']} survived, {fw['recovered']} back within 10 % "
-          f"in {paper['recover_steps']} steps; backward {bw['survived']}/{bw['cells']}, "
-          f"{bw['recovered']} ({a.backend}, {r['wall_s']:.1f} s wall)")
+          f"in {paper['recover_steps']} steps, {fw['walker_recovered']} like a walker (no step "
+          f"slower than {paper['slow_step']:g}x the command or longer than "
+          f"{paper['long_step']:g}x the nominal step); backward {bw['survived']}/{bw['cells']}, "
+          f"{bw['recovered']}, {bw['walker_recovered']} ({a.backend}, {r['wall_s']:.1f} s wall)")
     from mjx_walk.policy_io import atomic_write_text
 
-    if outs["json"]:
-        atomic_write_text(outs["json"], json.dumps(r, indent=1))
+    if outs["json"]:  # compact: a grid sweep is thousands of cells
+        atomic_write_text(outs["json"], json.dumps(r, separators=(",", ":")) + "\n")
     if outs["plot"]:
         from mjx_walk import plots_basin
 

@@ -159,6 +159,13 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
     push_step = xp.argmax((acc.td_time > push_start) | ~valid)
     rec = _first_run_of_three(xp, ok, push_step)
     recovery_steps = xp.where(rec >= 0, rec - push_step, -1)
+    # The steps that end after the push starts: the slowest one's speed and the longest one's
+    # duration (a walker's recovery: none slower than half the command, none much longer than
+    # a nominal step; basin.grid_summary)
+    after = valid & (acc.td_time > push_start)
+    prev_t = xp.concatenate([xp.zeros(1) + 0.0 * acc.t, acc.td_time[:-1]])
+    push_min_step_speed = xp.min(xp.where(after, v, 1e9))
+    push_max_step_time = xp.max(xp.where(after, acc.td_time - prev_t, 0.0))
     # The window is the last MEAN_WINDOW_S of the scenario; a robot that fell before it opened
     # stands still in it (its CoM is frozen at the fall).
     mark = xp.where(acc.fell & (acc.fall_time < acc.t_mark), acc.com_x, acc.com_mark)
@@ -179,6 +186,9 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
         "mean_speed": mean_speed,
         "steps_to_speed": steps_to_speed,
         "recovery_steps": xp.where(push_force != 0.0, recovery_steps, -1),
+        "push_min_step_speed": xp.where((push_force != 0.0) & after.any(),
+                                        push_min_step_speed, 0.0),
+        "push_max_step_time_s": xp.where(push_force != 0.0, push_max_step_time, 0.0),
         "peak_speed": xp.where(acc.peak_speed <= -NO_PEAK, 0.0,
                                xp.where(push_force < 0.0, -acc.peak_speed, acc.peak_speed)),
         "cost_of_transport": acc.work / (total_mass * G * dist),
@@ -206,6 +216,11 @@ def to_json(summary: dict, acc: Acc | None, scenario, *, duration: float, backen
             "start_s": float(np.asarray(scenario.push_start)),
             "peak_speed": s["peak_speed"],
             "recovery_steps": None if s["recovery_steps"] < 0 else int(s["recovery_steps"]),
+            # of the steps that end after the push starts (None: no step did)
+            "min_step_speed": (float(s["push_min_step_speed"])
+                               if s["push_max_step_time_s"] > 0 else None),
+            "max_step_time_s": (float(s["push_max_step_time_s"])
+                                if s["push_max_step_time_s"] > 0 else None),
         }
     out = {
         "speed_cmd": float(np.asarray(scenario.speed)),
