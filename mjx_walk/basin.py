@@ -278,7 +278,7 @@ def measure_many(p: dict, specs: list[BasinSpec], *, backend: str = "cpu", polic
     if not cells:
         results = []
     elif backend == "cpu":
-        jobs = [(p, c, dur, policy, None, None, robot) for c in cells]
+        jobs = [(p, c, dur, policy, None, None, robot, ()) for c in cells]
         results = evaluate.cpu_map(evaluate._cpu_job, jobs, workers or None)
     else:
         sim = None if robot is None else evaluate.sim_of(robot)

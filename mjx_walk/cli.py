@@ -422,9 +422,17 @@ def _grid_sweep(a):
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
     # Ranged variations: one uniform draw per run, reproducible from the run's index and the
     # draw seed (another --draw-seed: another draw of every run, e.g. a held-out one).
+    from mjx_walk import model
+
+    try:
+        solver = model.parse_solver(getattr(a, "solver", None))
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if solver and mlp is not None:
+        raise UsageError("--solver runs a descriptive policy")
     sweep = evaluate.Sweep(speeds=tuple(speeds), slopes_deg=tuple(slopes), starts=starts,
                            seeds=a.seeds, push=push, variation=var, draw_seed=a.draw_seed,
-                           duration=a.duration, terrain=ter)
+                           duration=a.duration, terrain=ter, solver=solver)
     return params, sweep, mlp, spec
 
 
@@ -883,6 +891,10 @@ def build_parser() -> argparse.ArgumentParser:
                         f"default {DRAW_SEED})")
     _terrain_flag(p)
     _robot_flag(p)
+    p.add_argument("--solver", default=None,
+                   help="MuJoCo solver overrides KEY=VALUE[,...]: iterations, ls_iterations, "
+                        "impratio, cone (pyramidal|elliptic), integrator (Euler|RK4|implicit|"
+                        "implicitfast); the robot and policy stay the same (each run records it)")
     p.set_defaults(fn=cmd_grid)
 
     p = sub.add_parser("basin", help="push-recovery basin: impulse x phase at one command")

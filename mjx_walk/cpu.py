@@ -82,14 +82,16 @@ class Descriptive:
 class Runner:
     """Holds one compiled model and data; :meth:`run` plays one scenario."""
 
-    def __init__(self, spec: robot.RobotSpec | None = None, terrain=None):
+    def __init__(self, spec: robot.RobotSpec | None = None, terrain=None, solver=()):
         """``terrain``: a :class:`mjx_walk.terrain.Terrain` (the floor a height field, each
-        run on the terrain's ground for its start seed) or None (the flat floor)."""
+        run on the terrain's ground for its start seed) or None (the flat floor); ``solver``:
+        MuJoCo solver overrides (:func:`mjx_walk.model.parse_solver`)."""
         from mjx_walk import terrain as T
 
         self.spec = spec or robot.RobotSpec()
         self.terrain = T.nonflat(terrain)
-        self.m = T.load_model(spec, self.terrain is not None)
+        self.solver = tuple(solver)
+        self.m = robot.apply_solver(T.load_model(spec, self.terrain is not None), self.solver)
         self._ground_seed, self.ground = None, None
         self.d = mujoco.MjData(self.m)
         self.mc = robot.model_consts(self.m, self.spec)

@@ -103,6 +103,7 @@ class Sweep:
     draw_seed: int = DRAW_SEED
     duration: float = 10.0
     terrain: object | None = None  # a :class:`mjx_walk.terrain.Terrain`, None = flat
+    solver: tuple = ()  # MuJoCo solver overrides, (key, value) pairs (model.parse_solver)
 
     def __post_init__(self):
         object.__setattr__(self, "speeds", tuple(float(v) for v in self.speeds))
@@ -227,11 +228,11 @@ def _cpu_job(job) -> dict:
     """One run on the CPU runner (a pool worker; a runner per terrain is kept per process)."""
     from mjx_walk import cpu
 
-    params, scn, duration, policy, ter, mlp, spec = job
-    key = (ter, spec)
+    params, scn, duration, policy, ter, mlp, spec, solver = job
+    key = (ter, spec, solver)
     runner = _RUNNERS.get(key)
     if runner is None:
-        runner = _RUNNERS[key] = cpu.Runner(spec, terrain=ter)
+        runner = _RUNNERS[key] = cpu.Runner(spec, terrain=ter, solver=solver)
     if mlp is None:
         r, _ = cpu.replay_json(runner, params, scn, duration, policy=policy)
     else:  # the file's MLP residual on top of its descriptive policy, as replay runs it
@@ -260,20 +261,21 @@ def cpu_map(fn: Callable, jobs: Sequence, workers: int | None = None) -> list:
         return pool.map(fn, jobs, chunksize=1)
 
 
-def sim_of(robot=None, terrain=None):
+def sim_of(robot=None, terrain=None, solver: tuple = ()):
     """The :class:`mjx_walk.rollout.Sim` of a robot spec (None: the shipped robot), uneven
-    (a height-field floor) where ``terrain`` is not flat, built once per process (so the
-    rollouts compiled for it are reused: every uneven terrain shares one Sim)."""
+    (a height-field floor) where ``terrain`` is not flat, with MuJoCo ``solver`` overrides,
+    built once per process (so the rollouts compiled for it are reused: every uneven terrain
+    shares one Sim)."""
     from mjx_walk import terrain as T
 
-    return _sim(robot, T.nonflat(terrain) is not None)
+    return _sim(robot, T.nonflat(terrain) is not None, tuple(solver))
 
 
 @functools.lru_cache(maxsize=8)
-def _sim(robot, uneven: bool):
+def _sim(robot, uneven: bool, solver: tuple = ()):
     from mjx_walk import rollout
 
-    return rollout.Sim(robot, uneven=uneven)
+    return rollout.Sim(robot, uneven=uneven, solver=solver)
 
 
 def run(params: dict, sweep: Sweep, *, backend: str = "mjx", policy: str = "",
@@ -286,14 +288,20 @@ def run(params: dict, sweep: Sweep, *, backend: str = "mjx", policy: str = "",
     if backend == "mjx":
         if mlp is not None:
             raise ValueError("a descriptive+mlp policy runs on the cpu backend only")
-        sim = None if robot is None and sweep.terrain is None else sim_of(robot, sweep.terrain)
-        return run_population({k: np.asarray(v)[None] for k, v in params.items()}, sweep,
+        sim = (None if robot is None and sweep.terrain is None and not sweep.solver
+               else sim_of(robot, sweep.terrain, sweep.solver))
+        runs = run_population({k: np.asarray(v)[None] for k, v in params.items()}, sweep,
                               policy=policy, sim=sim)[0]
-    if backend != "cpu":
+    elif backend != "cpu":
         raise ValueError(f"backend must be 'mjx' or 'cpu', got {backend!r}")
-    jobs = [(params, c, sweep.duration, policy, sweep.terrain, mlp, robot)
-            for c in sweep.scenarios()]
-    return cpu_map(_cpu_job, jobs, workers)
+    else:
+        jobs = [(params, c, sweep.duration, policy, sweep.terrain, mlp, robot, sweep.solver)
+                for c in sweep.scenarios()]
+        runs = cpu_map(_cpu_job, jobs, workers)
+    if sweep.solver:  # the runs' own record of how their physics was solved
+        for r in runs:
+            r["solver"] = dict(sweep.solver)
+    return runs
 
 
 def summarize(runs: Sequence[dict]) -> dict:

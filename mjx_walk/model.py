@@ -205,6 +205,62 @@ def model_hash(spec: RobotSpec = RobotSpec()) -> str:
     return hashlib.sha256(build_mjcf(spec).encode()).hexdigest()[:16]
 
 
+# MuJoCo solver settings a run may override on the compiled model (``grid --solver``; issue 43's
+# levers): the robot and its policy stay the same (the policy's model hash is the nominal
+# model's), only how the physics is solved changes.
+SOLVER_KEYS = {"iterations": int, "ls_iterations": int, "impratio": float, "cone": str,
+               "integrator": str}
+_CONES = {"pyramidal": 0, "elliptic": 1}
+_INTEGRATORS = {"Euler": 0, "RK4": 1, "implicit": 2, "implicitfast": 3}
+
+
+def parse_solver(text: str | None) -> tuple[tuple[str, object], ...]:
+    """``KEY=VALUE[,KEY=VALUE...]`` of :data:`SOLVER_KEYS` -> sorted pairs (ValueError with one
+    line on an unknown key or a bad value); None or '' -> ()."""
+    if not text:
+        return ()
+    out = {}
+    for part in text.split(","):
+        k, sep, v = part.partition("=")
+        k = k.strip()
+        if not sep or k not in SOLVER_KEYS:
+            raise ValueError(f"--solver: {part!r} is not KEY=VALUE with KEY one of "
+                             f"{sorted(SOLVER_KEYS)}")
+        v = v.strip()
+        if k == "cone":
+            if v not in _CONES:
+                raise ValueError(f"--solver: cone must be one of {sorted(_CONES)}, got {v!r}")
+        elif k == "integrator":
+            if v not in _INTEGRATORS:
+                raise ValueError(f"--solver: integrator must be one of {sorted(_INTEGRATORS)}, "
+                                 f"got {v!r}")
+        else:
+            try:
+                num = float(v)
+            except ValueError:
+                raise ValueError(f"--solver: {k} must be a number, got {v!r}") from None
+            if not np.isfinite(num) or num <= 0 or (SOLVER_KEYS[k] is int and num != int(num)):
+                raise ValueError(f"--solver: {k} must be a positive "
+                                 f"{'whole number' if SOLVER_KEYS[k] is int else 'number'}, "
+                                 f"got {v!r}")
+            v = SOLVER_KEYS[k](num)
+        out[k] = v
+    return tuple(sorted(out.items()))
+
+
+def apply_solver(m, solver: tuple[tuple[str, object], ...] = ()):
+    """Write solver settings (:func:`parse_solver`) into a compiled ``mujoco.MjModel``'s
+    ``opt`` in place; returns ``m``."""
+    for k, v in solver:
+        if k == "cone":
+            m.opt.cone = _CONES[v]
+        elif k == "integrator":
+            m.opt.integrator = _INTEGRATORS[v]
+        else:
+            setattr(m.opt, k, v)
+    return m
+
+
 # RobotSpec fields a robot file may not change: the simulation and control rate (the control
 # period and the actuation-delay steps are 4 ms throughout) and the solver (bench --levers).
 SIM_FIELDS = ("timestep", "ctrl_substeps", "iterations", "ls_iterations", "gravity")

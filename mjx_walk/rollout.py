@@ -38,11 +38,12 @@ class Sim:
     None (or no steps) is the flat floor and today's model and compiled rollout."""
 
     def __init__(self, spec: robot.RobotSpec | None = None, terrain: T.Terrain | None = None,
-                 *, uneven: bool = False):
+                 *, uneven: bool = False, solver: tuple = ()):
         self.spec = spec or robot.RobotSpec()
         self.terrain = T.nonflat(terrain)
         self.uneven = bool(uneven) or self.terrain is not None
-        self.m = T.load_model(spec, self.uneven)
+        self.solver = tuple(solver)  # MuJoCo solver overrides (model.parse_solver)
+        self.m = robot.apply_solver(T.load_model(spec, self.uneven), self.solver)
         self.mx = mjx.put_model(self.m)
         self.mc = robot.model_consts(self.m, self.spec)
 

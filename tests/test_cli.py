@@ -145,3 +145,28 @@ def test_cli_turns_the_persistent_compile_cache_on(monkeypatch, tmp_path):
         assert os.environ["JAX_COMPILATION_CACHE_DIR"] == "/elsewhere"
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
+
+
+def test_grid_solver_overrides_reach_both_runners_and_are_recorded(tmp_path):
+    """``grid --solver`` (issue 43's levers) changes how the physics is solved, not the robot:
+    the runs record it, the CPU runner's and the MJX Sim's models carry it, the policy still
+    loads; bad values exit 2."""
+    import json
+
+    from mjx_walk import cpu, model, rollout
+
+    out = tmp_path / "g.json"
+    assert cli.main(["grid", "--backend", "cpu", "--workers", "1", "--speeds", "0.6",
+                     "--slopes", "0", "--duration", "0.5",
+                     "--solver", "iterations=1,ls_iterations=4,cone=elliptic",
+                     "--json", str(out)]) == 0
+    (r,) = json.loads(out.read_text())
+    assert r["solver"] == {"cone": "elliptic", "iterations": 1, "ls_iterations": 4}
+    solver = model.parse_solver("iterations=2,integrator=implicitfast,impratio=4")
+    m = cpu.Runner(solver=solver).m
+    assert (m.opt.iterations, m.opt.integrator, m.opt.impratio) == (2, 3, 4.0)
+    sim = rollout.Sim(solver=solver)
+    assert (int(sim.mx.opt.iterations), int(sim.mx.opt.integrator)) == (2, 3)
+    assert cpu.Runner().m.opt.iterations == model.RobotSpec().iterations  # nominal untouched
+    for bad in ("iterations=0", "ls_iterations=2.5", "foo=1", "cone=round", "integrator=x"):
+        assert cli.main(["grid", "--solver", bad]) == 2
