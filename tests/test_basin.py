@@ -41,7 +41,8 @@ def test_grid_push_sweep_writes_every_cell_and_matches_single_basins(tmp_path, c
                                                 phases=(0.0, 0.5), duration=8.0, after=3.0),
                         backend="cpu", policy="checkpoints/default.npz", workers=1)
     keys = ("survived", "recovery_steps", "peak_speed", "push_start_s")
-    assert [[c[k] for k in keys] for c in one["cells"]] == \
+    # (the sweep's JSON rounds its floats to 1e-4)
+    assert [[c[k] for k in keys] for c in cli._rounded(one["cells"], 4)] == \
         [[c[k] for k in keys] for c in r["commands"][1]["cells"]]
     # a command without a reference step (no two touchdowns after 1.9 s of 2 s) is reported
     bs = basin.measure_many(params, [basin.BasinSpec(speed=1.0, impulses=(20.0,), phases=(0.0,),
