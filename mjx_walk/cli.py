@@ -6,6 +6,7 @@ Bad input exits with status 2 and one line on stderr (no traceback); a fall is a
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -623,6 +624,18 @@ def _distributed_init() -> None:
     jax.distributed.initialize(coordinator_address=addr, num_processes=n, process_id=i)
 
 
+@contextlib.contextmanager
+def _resume_refusal():
+    """The run-folder refusal (``--resume`` into a folder of another config or seed:
+    :func:`mjx_walk.optim.run_folder.write_config`) as exit 2 with its one line."""
+    try:
+        yield
+    except ValueError as e:
+        if str(e).startswith("--resume"):
+            raise UsageError(str(e)) from None
+        raise
+
+
 def cmd_train_es(a) -> int:
     if a.distributed:
         _distributed_init()
@@ -647,14 +660,10 @@ def cmd_train_es(a) -> int:
         from mjx_walk import evaluate
 
         sim = evaluate.sim_of(spec)
-    try:
+    with _resume_refusal():
         r = es.train_es(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
                         time_budget_s=a.time_budget, base=base, refine_steps=a.refine_steps,
                         sim=sim)
-    except ValueError as e:
-        if str(e).startswith("--resume"):
-            raise UsageError(str(e)) from None
-        raise
     print(json.dumps({k: r[k] for k in ("fitness_best", "generations", "env_steps", "wall_s")}))
     return 0
 
@@ -727,13 +736,9 @@ def cmd_train_ppo(a) -> int:
         raise UsageError(f"--config: {e}") from None
     if a.time_budget is not None:
         _finite("time-budget", a.time_budget, 1.0, 1e7)
-    try:
+    with _resume_refusal():
         r = ppo.train_ppo(a.out, config=cfg, seed=a.seed, resume=a.resume, progress=True,
                           time_budget_s=a.time_budget)
-    except ValueError as e:
-        if str(e).startswith("--resume"):
-            raise UsageError(str(e)) from None
-        raise
     print(json.dumps({k: r[k] for k in ("fitness_best", "fitness_first", "segments", "env_steps",
                                         "wall_s")}))
     return 0
@@ -748,12 +753,8 @@ def cmd_train_ip(a) -> int:
             cfg = json.loads(Path(a.config).read_text())
         except (OSError, json.JSONDecodeError) as e:
             raise UsageError(f"--config: cannot read {a.config!r}: {e}") from None
-    try:
+    with _resume_refusal():
         rep = ip_rl.train_ip(a.out, config=cfg, seed=a.seed, resume=a.resume, quick=a.quick)
-    except ValueError as e:
-        if str(e).startswith("--resume"):
-            raise UsageError(str(e)) from None
-        raise
     # The learned tables in the controller's foot-placement slot: a full descriptive policy.
     from mjx_walk import ip_policy
     from mjx_walk.policy_io import save_policy

@@ -142,10 +142,15 @@ def _first_run_of_three(xp, ok, start):
     return xp.where(cand.any(-1), xp.argmax(cand, axis=-1), -1)
 
 
+def step_starts(xp, acc: Acc):
+    """(MAX_STEPS,) start time of each step (the previous touchdown; the first step from 0)."""
+    return xp.concatenate([xp.zeros(1) + 0.0 * acc.t, acc.td_time[:-1]])
+
+
 def step_speeds(xp, acc: Acc):
     """(MAX_STEPS,) speeds of each step and their validity mask."""
     valid = xp.arange(MAX_STEPS) < acc.n_td
-    prev_t = xp.concatenate([xp.zeros(1) + 0.0 * acc.t, acc.td_time[:-1]])
+    prev_t = step_starts(xp, acc)
     prev_x = xp.concatenate([acc.com_x0[None] + xp.zeros(1), acc.td_com[:-1]])
     dt = xp.maximum(acc.td_time - prev_t, 1e-6)
     return xp.where(valid, (acc.td_com - prev_x) / dt, 0.0), valid
@@ -163,7 +168,7 @@ def summarize(xp, acc: Acc, *, speed_cmd, push_start, push_force, total_mass: fl
     # duration (a walker's recovery: none slower than half the command, none much longer than
     # a nominal step; basin.grid_summary)
     after = valid & (acc.td_time > push_start)
-    prev_t = xp.concatenate([xp.zeros(1) + 0.0 * acc.t, acc.td_time[:-1]])
+    prev_t = step_starts(xp, acc)
     push_min_step_speed = xp.min(xp.where(after, v, 1e9))
     push_max_step_time = xp.max(xp.where(after, acc.td_time - prev_t, 0.0))
     # The window is the last MEAN_WINDOW_S of the scenario; a robot that fell before it opened

@@ -210,8 +210,9 @@ def model_hash(spec: RobotSpec = RobotSpec()) -> str:
 # model's), only how the physics is solved changes.
 SOLVER_KEYS = {"iterations": int, "ls_iterations": int, "impratio": float, "cone": str,
                "integrator": str}
-_CONES = {"pyramidal": 0, "elliptic": 1}
-_INTEGRATORS = {"Euler": 0, "RK4": 1, "implicit": 2, "implicitfast": 3}
+_CONES = {"pyramidal": "mjCONE_PYRAMIDAL", "elliptic": "mjCONE_ELLIPTIC"}  # mujoco.mjtCone
+_INTEGRATORS = {"Euler": "mjINT_EULER", "RK4": "mjINT_RK4", "implicit": "mjINT_IMPLICIT",
+                "implicitfast": "mjINT_IMPLICITFAST"}  # mujoco.mjtIntegrator
 
 
 def parse_solver(text: str | None) -> tuple[tuple[str, object], ...]:
@@ -251,11 +252,13 @@ def parse_solver(text: str | None) -> tuple[tuple[str, object], ...]:
 def apply_solver(m, solver: tuple[tuple[str, object], ...] = ()):
     """Write solver settings (:func:`parse_solver`) into a compiled ``mujoco.MjModel``'s
     ``opt`` in place; returns ``m``."""
+    import mujoco
+
     for k, v in solver:
         if k == "cone":
-            m.opt.cone = _CONES[v]
+            m.opt.cone = getattr(mujoco.mjtCone, _CONES[v])
         elif k == "integrator":
-            m.opt.integrator = _INTEGRATORS[v]
+            m.opt.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[v])
         else:
             setattr(m.opt, k, v)
     return m

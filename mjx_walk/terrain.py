@@ -78,11 +78,6 @@ class Terrain:
         """Whether each run draws its own ground (from its start seed)."""
         return self.kind in ("kerbs", "rough")
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(X (K,), H (K,)) in m of the given steps (kerbs: none; :meth:`steps_of` draws them)."""
-        return (np.array([x for _, x in self.steps], dtype=float),
-                np.array([h for h, _ in self.steps], dtype=float))
-
     def steps_of(self, seed: int = 0) -> tuple[tuple[float, float], ...]:
         """The ``(height_m, at_m)`` steps of this ground for a run of start seed ``seed``
         (kerbs: its draw; rough: none)."""

@@ -170,3 +170,16 @@ def test_grid_solver_overrides_reach_both_runners_and_are_recorded(tmp_path):
     assert cpu.Runner().m.opt.iterations == model.RobotSpec().iterations  # nominal untouched
     for bad in ("iterations=0", "ls_iterations=2.5", "foo=1", "cone=round", "integrator=x"):
         assert cli.main(["grid", "--solver", bad]) == 2
+
+
+@pytest.mark.parametrize("cmd", ["train-es", "train-ppo", "train-ip"])
+def test_resume_into_another_runs_folder_exits_2_and_keeps_it(cmd, tmp_path):
+    """Every train-* command refuses ``--resume`` into a folder of another config or seed
+    (run_folder.write_config) with exit 2 and one line, before it trains or writes anything."""
+    out = tmp_path / "run"
+    out.mkdir()
+    saved = '{"config": {"another": "run"}, "seed": 5}'
+    (out / "config.json").write_text(saved)
+    assert cli.main([cmd, "--quick", "--out", str(out), "--resume"]) == 2
+    assert (out / "config.json").read_text() == saved
+    assert sorted(p.name for p in out.iterdir()) == ["config.json"]
