@@ -1,13 +1,16 @@
 """The shipped policy's grid under cheaper MuJoCo solver settings (issue 43's levers).
 
-    python experiments/solver_levers.py [--backend cpu|mjx] [--workers 2]
+    python experiments/solver_levers.py [--backend cpu|mjx] [--workers 2] [--bench-batch N]
         [--policy checkpoints/default.npz] [--out experiments/results]
 
-For each lever of :data:`LEVERS` (``mjx-walk grid --solver``), the grid of the README's claim
-(10 speeds x 5 slopes x rest and walking starts x seeds 0-2, 20 s: 300 runs) with the policy as
-it is, and its acceptance, beside the nominal settings; writes ``OUT/solver_levers.json`` (the
-counts, the misses, the machine) and ``solver_levers.md``. The physics speed of each lever is
+For each lever of :data:`mjx_walk.model.SOLVER_LEVERS` (``mjx-walk grid --solver``), the grid
+of the README's claim (10 speeds x 5 slopes x rest and walking starts x seeds 0-2, 20 s: 300
+runs) with the policy as it is, and its acceptance, beside the nominal settings; writes
+``OUT/solver_levers.json`` (the counts, the misses, the machine) and ``solver_levers.md``
+(``solver_levers_mjx.*`` with ``--backend mjx``). The physics speed of each lever is
 ``mjx-walk bench --levers`` on a GPU (BENCHMARKS.md); this measures what each costs in walking.
+``--bench-batch N`` (with ``--backend mjx``) also times each lever in the same process at batch N
+(the closed loop and MJX physics alone, as ``bench``), so one file holds both.
 """
 
 from __future__ import annotations
@@ -18,18 +21,11 @@ import time
 from pathlib import Path
 
 from mjx_walk import cli, evaluate, host
+from mjx_walk import model as robot
 from mjx_walk.policy_io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parent.parent
-# the nominal settings (4 Newton iterations, 8 line-search iterations, pyramidal cone, Euler)
-# first, then one lever at a time
-LEVERS = {
-    "nominal": None,
-    "iterations 2, ls 4": "iterations=2,ls_iterations=4",
-    "iterations 1, ls 4": "iterations=1,ls_iterations=4",
-    "elliptic cone": "cone=elliptic",
-    "implicitfast integrator": "integrator=implicitfast",
-}
+LEVERS = robot.SOLVER_LEVERS  # nominal first, then one lever at a time
 FLAGS = ["--start", "both", "--seeds", "3", "--duration", "20"]
 
 
@@ -38,6 +34,8 @@ def main() -> None:
     ap.add_argument("--policy", default="checkpoints/default.npz")
     ap.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
     ap.add_argument("--workers", type=int, default=0)
+    ap.add_argument("--bench-batch", type=int, default=0,
+                    help="with --backend mjx: also the lever's steps/s at this batch")
     ap.add_argument("--out", default=str(ROOT / "experiments" / "results"))
     a = ap.parse_args()
     rows = {}
@@ -54,25 +52,59 @@ def main() -> None:
                       "misses": [{k: r[k] for k in ("speed_cmd", "slope_deg", "start", "seed",
                                                     "fell", "mean_speed")}
                                  for r in runs if not r["accepted"]]}
-        print(f"{name}: {s['accepted']}/{s['runs']} accepted, {s['no_fall']} without a fall",
-              flush=True)
+        if a.bench_batch and a.backend == "mjx":
+            from mjx_walk import bench
+
+            sv = robot.parse_solver(solver)
+            closed = bench.rollout_throughput(a.bench_batch, 1.0, solver=sv)
+            ref = bench.physics_only_throughput(a.bench_batch, 1.0, solver=sv)
+            rows[name]["bench"] = {"batch": a.bench_batch, "episode_s": 1.0,
+                                   "device": closed["device"],
+                                   "closed_loop_steps_per_s": round(closed["physics_steps_per_s"]),
+                                   "physics_only_steps_per_s": round(ref["physics_steps_per_s"]),
+                                   "compile_s": round(closed["compile_s"], 1)}
+        print(f"{name}: {s['accepted']}/{s['runs']} accepted, {s['no_fall']} without a fall"
+              + (f", {rows[name]['bench']['closed_loop_steps_per_s'] / 1e6:.2f} M steps/s"
+                 if "bench" in rows[name] else ""), flush=True)
+        _write(a, rows)  # after every lever: a run cut short keeps what it measured
+
+
+def _write(a, rows: dict) -> None:
     machine = (host.cpu_description() + ", plain MuJoCo" if a.backend == "cpu"
-               else "MJX (see the device)")
+               else "MJX on " + _device())
     data = {"policy": a.policy, "backend": a.backend, "machine": machine,
             "grid_flags": " ".join(FLAGS), "levers": rows}
     out = Path(a.out)
-    atomic_write_text(out / "solver_levers.json", json.dumps(data, indent=1) + "\n")
+    stem = "solver_levers" if a.backend == "cpu" else "solver_levers_mjx"
+    atomic_write_text(out / f"{stem}.json", json.dumps(data, indent=1) + "\n")
     md = ["# The shipped policy under cheaper solver settings", "",
           f"`{a.policy}` on the grid (`mjx-walk grid {' '.join(FLAGS)} --backend {a.backend} "
           f"--solver ...`: 300 runs), {machine}. Regenerate: `python "
           "experiments/solver_levers.py`. The physics speed of each lever: `mjx-walk bench "
           "--levers` (BENCHMARKS.md).", "",
-          "| lever | `--solver` | accepted | no fall | wall (s) |", "|---|---|---|---|---|"]
+          "| lever | `--solver` | accepted | no fall | wall (s) | closed loop (M steps/s) "
+          "| physics alone (M steps/s) |", "|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
+        b = r.get("bench")
+        speed = (f"{b['closed_loop_steps_per_s'] / 1e6:.2f} | "
+                 f"{b['physics_only_steps_per_s'] / 1e6:.2f}" if b else "- | -")
         md.append(f"| {name} | `{r['solver'] or '(nominal)'}` | {r['accepted']}/{r['runs']} | "
-                  f"{r['no_fall']}/{r['runs']} | {r['wall_s']:.0f} |")
-    atomic_write_text(out / "solver_levers.md", "\n".join(md) + "\n")
-    print(f"wrote {out}/solver_levers.json and .md")
+                  f"{r['no_fall']}/{r['runs']} | {r['wall_s']:.0f} | {speed} |")
+    if any("bench" in r for r in rows.values()):
+        b = next(r["bench"] for r in rows.values() if "bench" in r)
+        md += ["", f"Steps/s: batch {b['batch']}, {b['episode_s']:.0f} s episodes, the shipped "
+               "policy (as `mjx-walk bench`), on " + b["device"] + "."]
+    atomic_write_text(out / f"{stem}.md", "\n".join(md) + "\n")
+    print(f"wrote {out}/{stem}.json and .md")
+
+
+
+
+def _device() -> str:
+    import jax
+
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', '')}"
 
 
 if __name__ == "__main__":

@@ -9,7 +9,6 @@ actions) come from :mod:`mjx_walk.bench_peers`; the CPU runner is timed on one t
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import time
 from collections.abc import Iterator
@@ -35,19 +34,29 @@ def _device_info() -> dict:
             "jax": jax.__version__}
 
 
+def _policy(spec: robot.RobotSpec | None) -> dict:
+    """The parameters a benchmark walks with: the shipped policy on the shipped robot, the
+    hand-set defaults on another."""
+    from mjx_walk import policy_io
+
+    return (policy_io.load_policy(policy_io.SHIPPED)[0] if spec is None
+            else P.default_params())
+
+
 def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None = None,
-                       repeats: int = 2, terrain=None) -> dict:
-    """Closed-loop MJX rollout of ``batch`` environments (one parameter set, a grid of speeds
-    and slopes cycled over the batch) for ``duration`` simulated seconds; ``terrain`` (a
-    :class:`mjx_walk.terrain.Terrain`): each environment on its own ground of it (random kinds:
-    environment i draws seed i), the height-field model."""
+                       repeats: int = 2, terrain=None, solver: tuple = ()) -> dict:
+    """Closed-loop MJX rollout of ``batch`` environments (one parameter set, :func:`_policy`;
+    a grid of speeds and slopes cycled over the batch) for ``duration`` simulated seconds;
+    ``terrain`` (a :class:`mjx_walk.terrain.Terrain`): each environment on its own ground of it
+    (random kinds: environment i draws seed i), the height-field model; ``solver``: MuJoCo
+    solver overrides (:func:`mjx_walk.model.parse_solver`)."""
     import jax
     import jax.numpy as jnp
 
     from mjx_walk import rollout
     from mjx_walk import terrain as T
 
-    sim = rollout.Sim(spec, terrain=terrain)
+    sim = rollout.Sim(spec, terrain=terrain, solver=solver)
     fn = rollout.make_batch_rollout(sim, duration)
     speeds = np.linspace(0.4, 1.6, 7)
     slopes = np.linspace(-5, 5, 5)
@@ -56,7 +65,7 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
     reps = [cells[i % len(cells)] for i in range(batch)]
     scn = scenario.stack(reps)
     q, v = sim.initial_states(scn)
-    args = ({k: jnp.asarray(a[None], jnp.float32) for k, a in P.default_params().items()},
+    args = ({k: jnp.asarray(np.asarray(a)[None], jnp.float32) for k, a in _policy(spec).items()},
             scenario.Scenario(*[jnp.asarray(np.asarray(x)) for x in scn]),
             jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
     if sim.uneven:
@@ -80,6 +89,8 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
            "model_hash": robot.model_hash(s)}
     if sim.uneven:
         rec["terrain"] = sim.terrain.spec
+    if solver:
+        rec["solver"] = dict(solver)
     rec.update(_device_info())
     return rec
 
@@ -93,12 +104,11 @@ def recorded_walk(duration: float, spec: robot.RobotSpec | None = None
     ``(T, nu)``."""
     import mujoco
 
-    from mjx_walk import cpu, episode, policy_io
+    from mjx_walk import cpu, episode
     from mjx_walk.arrays import fnp, scalars
 
     runner = cpu.Runner(spec)
-    params = (policy_io.load_policy(policy_io.SHIPPED)[0] if spec is None
-              else P.default_params())
+    params = _policy(spec)
     scn = scenario.make(0.65, 0.0, None, "walking")
     _, _, tr = runner.run(params, scn, duration, trace=True)
     m, d, mc = runner.m, runner.d, runner.mc
@@ -118,7 +128,7 @@ def recorded_walk(duration: float, spec: robot.RobotSpec | None = None
 
 
 def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec | None = None,
-                            repeats: int = 2) -> dict:
+                            repeats: int = 2, solver: tuple = ()) -> dict:
     """The fair reference of a closed-loop row: MJX physics alone (``mjx.step`` x
     ``ctrl_substeps`` per control step, ``duration`` s of control steps scanned, batched like
     the closed loop) from states of a recorded walk (:func:`recorded_walk`, environment b
@@ -130,7 +140,7 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
 
     from mjx_walk import episode, rollout
 
-    sim = rollout.Sim(spec)
+    sim = rollout.Sim(spec, solver=solver)
     qs, vs, us = recorded_walk(max(duration, 1.0), spec)
     n_rec = len(us)
     n = int(round(duration / (float(sim.m.opt.timestep) * episode.CTRL_SUBSTEPS)))
@@ -167,6 +177,8 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
            "physics_steps_per_s": batch * steps / best, "wall_s": best, "compile_s": compile_s,
            "finite_fraction": float(np.mean(np.isfinite(np.asarray(out)).all(axis=-1))),
            "model_hash": robot.model_hash(spec or robot.RobotSpec())}
+    if solver:
+        rec["solver"] = dict(solver)
     rec.update(_device_info())
     return rec
 
@@ -246,13 +258,19 @@ def run(sizes: list[int], duration: float, *, peers: bool = False,
             ref = physics_only_throughput(b, duration, spec)
             ref["closed_loop_ratio"] = closed["physics_steps_per_s"] / ref["physics_steps_per_s"]
             yield ref
-    if levers:
+    if levers:  # each of model.SOLVER_LEVERS at one batch, closed loop then physics alone
         b = lever_size or max(sizes)
-        for it, ls in ((1, 4), (2, 4), (4, 8), (8, 16)):
-            lever = dataclasses.replace(base, iterations=it, ls_iterations=ls)
-            rec = rollout_throughput(b, duration, lever)
-            rec["lever"] = f"iterations={it},ls_iterations={ls}"
-            yield rec
+        for name, text in robot.SOLVER_LEVERS.items():
+            solver = robot.parse_solver(text)
+            closed = rollout_throughput(b, duration, spec, solver=solver)
+            closed["lever"] = name
+            yield closed
+            if physics:
+                ref = physics_only_throughput(b, duration, spec, solver=solver)
+                ref["lever"] = name
+                ref["closed_loop_ratio"] = (closed["physics_steps_per_s"]
+                                            / ref["physics_steps_per_s"])
+                yield ref
     if cpu_runner:
         yield cpu_runner_throughput(min(duration, 10.0), spec)
     if peers:

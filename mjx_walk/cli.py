@@ -994,7 +994,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cpu-runner", action="store_true", help="also the CPU runner, one thread")
     p.add_argument("--no-physics", dest="no_physics", action="store_true",
                    help="skip the physics-only row beside each closed-loop batch")
-    p.add_argument("--levers", action="store_true", help="also solver-iteration variants")
+    p.add_argument("--levers", action="store_true",
+                   help="also each cheaper solver setting (model.SOLVER_LEVERS)")
     p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
     p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")
     _robot_flag(p)

@@ -213,6 +213,17 @@ SOLVER_KEYS = {"iterations": int, "ls_iterations": int, "impratio": float, "cone
 _CONES = {"pyramidal": "mjCONE_PYRAMIDAL", "elliptic": "mjCONE_ELLIPTIC"}  # mujoco.mjtCone
 _INTEGRATORS = {"Euler": "mjINT_EULER", "RK4": "mjINT_RK4", "implicit": "mjINT_IMPLICIT",
                 "implicitfast": "mjINT_IMPLICITFAST"}  # mujoco.mjtIntegrator
+# The cheaper solver settings measured against the nominal one (4 Newton iterations, 8
+# line-search iterations, pyramidal cone, Euler), one at a time: name -> ``--solver`` text.
+# ``bench --levers`` times each, ``experiments/solver_levers.py`` grades the shipped policy's
+# grid under each.
+SOLVER_LEVERS = {
+    "nominal": "",
+    "iterations 2, ls 4": "iterations=2,ls_iterations=4",
+    "iterations 1, ls 4": "iterations=1,ls_iterations=4",
+    "elliptic cone": "cone=elliptic",
+    "implicitfast integrator": "integrator=implicitfast",
+}
 
 
 def parse_solver(text: str | None) -> tuple[tuple[str, object], ...]:
