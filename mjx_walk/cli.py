@@ -143,6 +143,21 @@ def _load(path: str, spec=None):
         raise UsageError(str(e)) from None
 
 
+def _solver_of(a, meta: dict) -> tuple:
+    """The MuJoCo solver overrides a run uses: ``--solver`` where given (``--solver ''``: the
+    nominal settings), else those the policy was tuned under (its file's ``solver``), else
+    none; exit 2 with one line on a bad one."""
+    from mjx_walk import model
+
+    text = getattr(a, "solver", None)
+    if text is None:
+        text = (meta or {}).get("solver")
+    try:
+        return model.parse_solver(text)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
 def _load_base(path: str, spec=None):
     """A policy to start training from: one of the robot ``spec``, or one of the shipped robot
     (a warm start for another robot); exit 2 with one line if it is neither."""
@@ -217,6 +232,9 @@ def _replay(a) -> dict:
     if spec is not None and (kind != "descriptive" or a.controller != "descriptive"):
         raise UsageError("--robot replays a descriptive policy (lipm and descriptive+mlp run "
                          "on the shipped robot)")
+    solver = _solver_of(a, meta)
+    if solver and (kind != "descriptive" or a.controller != "descriptive"):
+        raise UsageError("--solver replays a descriptive policy")
     if kind == "descriptive+mlp" and a.controller == "descriptive":
         a.controller = kind  # the file's MLP residual on top of its descriptive policy
         if _varies([scn]):
@@ -233,7 +251,7 @@ def _replay(a) -> dict:
     if a.backend == "cpu":
         from mjx_walk import cpu, video
 
-        runner = cpu.Runner(spec, terrain=ter)
+        runner = cpu.Runner(spec, terrain=ter, solver=solver)
         runner.set_ground(int(scn.seed))  # before a renderer uploads the height field
         if a.controller == "lipm":
             from mjx_walk.baseline.agent import LipmAgent
@@ -281,7 +299,7 @@ def _replay(a) -> dict:
             summary, acc, logs = walk_env.replay(params, meta["mlp"], scn, a.duration)
         else:
             summary, acc, logs = rollout.replay(params, scn, a.duration, vary=_varies([scn]),
-                                                terrain=ter, spec=spec)
+                                                terrain=ter, spec=spec, solver=solver)
         result = metrics.to_json(summary, acc, scn, duration=a.duration, backend="mjx",
                                  controller=a.controller, policy=str(a.policy),
                                  wall_s=time.perf_counter() - t0)
@@ -289,6 +307,8 @@ def _replay(a) -> dict:
 
         result.update(terrain.record(ter, int(scn.seed)))  # as cpu.replay_json
         trace = logs
+    if solver:
+        result["solver"] = dict(solver)
     ids = None
     if outs["snapshots"] or outs["gif"]:
         import mujoco
@@ -423,12 +443,7 @@ def _grid_sweep(a):
     starts = ("rest", "walking") if a.start == "both" else (a.start,)
     # Ranged variations: one uniform draw per run, reproducible from the run's index and the
     # draw seed (another --draw-seed: another draw of every run, e.g. a held-out one).
-    from mjx_walk import model
-
-    try:
-        solver = model.parse_solver(getattr(a, "solver", None))
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    solver = _solver_of(a, meta)
     if solver and mlp is not None:
         raise UsageError("--solver runs a descriptive policy")
     sweep = evaluate.Sweep(speeds=tuple(speeds), slopes_deg=tuple(slopes), starts=starts,
@@ -697,6 +712,12 @@ def cmd_tune(a) -> int:
             cfg = tune.resolve_config(a.config, quick=a.quick)
     except (ValueError, KeyError, TypeError, json.JSONDecodeError) as e:
         raise UsageError(f"--config: {e!r}" if own else f"--config: {e}") from None
+    if a.solver is not None:
+        cfg["solver"] = a.solver
+        try:
+            cfg = tune.validate(cfg)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
     robot = _robot_arg(a.robot)
     if own and a.robot is None:
         robot = run.get("robot") or {}
@@ -841,6 +862,16 @@ def _variation_flags(p, ranges: bool = False):
                    help=f"joint-angle noise std, rad (rates 10x, rad/s), 0..0.1{r}")
 
 
+def _solver_flag(p, tune: bool = False):
+    p.add_argument("--solver", default=None,
+                   help="MuJoCo solver overrides KEY=VALUE[,...]: iterations, ls_iterations, "
+                        "impratio, cone (pyramidal|elliptic), integrator (Euler|RK4|implicit|"
+                        "implicitfast); the robot stays the same"
+                        + ("; every stage simulates so and the policy records it" if tune else
+                           "; default: the policy's own (a policy tuned with tune --solver), "
+                           "'' the nominal settings; each run records it"))
+
+
 def _robot_flag(p):
     p.add_argument("--robot", default=None,
                    help="ROBOT.json: RobotSpec field overrides (default: the shipped robot)")
@@ -874,6 +905,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gif", default=None,
                    help="animated stick figure at real time, 20 fps (matplotlib only, no GL)")
     _robot_flag(p)
+    _solver_flag(p)
     p.set_defaults(fn=cmd_replay)
 
     p = sub.add_parser("demo", help="replay the shipped policy with the paper's push")
@@ -903,10 +935,7 @@ def build_parser() -> argparse.ArgumentParser:
                         f"default {DRAW_SEED})")
     _terrain_flag(p)
     _robot_flag(p)
-    p.add_argument("--solver", default=None,
-                   help="MuJoCo solver overrides KEY=VALUE[,...]: iterations, ls_iterations, "
-                        "impratio, cone (pyramidal|elliptic), integrator (Euler|RK4|implicit|"
-                        "implicitfast); the robot and policy stay the same (each run records it)")
+    _solver_flag(p)
     p.set_defaults(fn=cmd_grid)
 
     p = sub.add_parser("basin", help="push-recovery basin: impulse x phase at one command")
@@ -973,6 +1002,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this many seconds (between chunks; --resume later)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--quick", action="store_true", help="the tiny CPU config")
+    _solver_flag(p, tune=True)
     p.set_defaults(fn=cmd_tune)
 
     p = sub.add_parser("export", help="write a policy .npz from a run and/or IP tables")

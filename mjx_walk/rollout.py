@@ -250,8 +250,8 @@ def touchdowns(params: dict, scns: list[Scenario], duration: float, *, vary: boo
 
 @functools.lru_cache(maxsize=4)
 def _replay_fn(duration: float, log_every: int, vary: bool = False, uneven: bool = False,
-               spec: robot.RobotSpec | None = None):
-    sim = Sim(spec, uneven=uneven)
+               spec: robot.RobotSpec | None = None, solver: tuple = ()):
+    sim = Sim(spec, uneven=uneven, solver=solver)
     return sim, jax.jit(episode_fn(sim, duration, log_every=log_every, vary=vary))
 
 
@@ -264,12 +264,13 @@ class _Logs:
 
 def replay(params: dict, scn: Scenario, duration: float, log_every: int = 5, *,
            vary: bool = False, terrain: T.Terrain | None = None,
-           spec: robot.RobotSpec | None = None):
+           spec: robot.RobotSpec | None = None, solver: tuple = ()):
     """One scenario through MJX: (summary, acc, logs) as numpy (``vary``: apply its model and
     sensing variations; ``terrain``: on its ground for this run's seed; ``spec``: the robot,
-    default the shipped one)."""
+    default the shipped one; ``solver``: MuJoCo solver overrides, model.parse_solver)."""
     terrain = T.nonflat(terrain)
-    sim, fn = _replay_fn(float(duration), log_every, bool(vary), terrain is not None, spec)
+    sim, fn = _replay_fn(float(duration), log_every, bool(vary), terrain is not None, spec,
+                         tuple(solver))
     q, v = sim.initial_states(Scenario(*[np.asarray(x)[None] for x in scn]))
     p = {k: jnp.asarray(a, jnp.float32) for k, a in params.items()}
     s = Scenario(*[jnp.asarray(np.asarray(x)) for x in scn])

@@ -42,8 +42,9 @@ from mjx_walk.optim.problem import (  # noqa: F401  (re-exported: es.Problem etc
 STRATEGIES = ("CMA_ES", "Open_ES", "SNES")
 KNOT_KEYS = ("knots", "first_seed")  # config keys of regions "knot", optional on any preset
 # Optional on any preset: "terrain", a --terrain spec: every scenario on its own ground of it
-# (random kinds: drawn from the run's start seed), in the same one batched call.
-OPTIONAL_KEYS = KNOT_KEYS + ("terrain",)
+# (random kinds: drawn from the run's start seed), in the same one batched call; "solver", a
+# --solver text (mjx_walk.model.parse_solver): the physics solved so, recorded in the policy.
+OPTIONAL_KEYS = KNOT_KEYS + ("terrain", "solver")
 
 PRESETS: dict[str, dict] = {
     # The paper's grid on the GPU: 10 speeds x 5 slopes x 2 seeds (one pushed), 10 s episodes.
@@ -164,6 +165,10 @@ def validate(cfg: dict) -> dict:
         from mjx_walk import terrain
 
         terrain.parse(str(cfg["terrain"]))  # ValueError with one line
+    if cfg.get("solver"):
+        from mjx_walk import model
+
+        model.parse_solver(str(cfg["solver"]))  # ValueError with one line
     unknown = set(cfg["weights"]) - set(F.TERMS)
     if unknown:
         raise ValueError(f"unknown fitness terms {sorted(unknown)}; known: {sorted(F.TERMS)}")
@@ -379,6 +384,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
                 "fitness": fit, "regions": cfg["regions"],
                 "grid": ({"knots": cfg["knots"]} if cfg["regions"] == "knot"
                          else {k: cfg[k] for k in ("speeds", "slopes_deg")})}
+        if cfg.get("solver"):
+            meta["solver"] = cfg["solver"]
         policy_io.save_policy(out / "policy.npz", params, meta, spec=spec)
 
     def checkpoint_fn(g, ck):  # asynchronous: the next save (or close) waits for this one

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_walk import model as robot
 from mjx_walk import params as P
 from mjx_walk import policy_io, rollout, scenario, variation
 from mjx_walk import terrain as T
@@ -169,7 +170,8 @@ class Problem:
     that knot's numbers on the cells it moves (:func:`knot_scenarios`).
     The search space is normalised: ``x = clip(x0 + z * scale, low, high)``.
     ``terrain`` (a ``--terrain`` spec): every scenario on its own ground of it, drawn from its
-    start seed (:func:`mjx_walk.terrain.profiles`), in the same batched call.
+    start seed (:func:`mjx_walk.terrain.profiles`), in the same batched call. ``solver`` (a
+    ``--solver`` text): the physics solved with those MuJoCo settings.
     """
 
     def __init__(self, cfg: dict, base: dict | None = None, sim: rollout.Sim | None = None):
@@ -190,8 +192,13 @@ class Problem:
             self.idx = np.arange(self.x0.size)[None, :]
         self.n_regions, self.dim = self.idx.shape
         self.terrain = T.nonflat(T.parse(cfg["terrain"])) if cfg.get("terrain") else None
-        if self.terrain is not None and (sim is None or not sim.uneven):
-            sim = rollout.Sim(sim.spec if sim is not None else None, uneven=True)
+        solver = robot.parse_solver(cfg.get("solver")) if "solver" in cfg else None
+        uneven = self.terrain is not None or (sim is not None and sim.uneven)
+        if ((self.terrain is not None and (sim is None or not sim.uneven))
+                or (solver is not None and (sim.solver if sim is not None else ()) != solver)):
+            sim = rollout.Sim(sim.spec if sim is not None else None, uneven=uneven,
+                              solver=solver if solver is not None else
+                              (sim.solver if sim is not None else ()))
         self.sim = sim or rollout.Sim()
         self.duration = float(cfg["duration"])
         self.scn = scenarios_of(cfg)

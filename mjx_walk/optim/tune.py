@@ -93,6 +93,23 @@ PRESETS: dict[str, dict] = {
              "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
         ],
     },
+    # An existing policy's misses, fixed where they are (``--base POLICY.npz``; for example
+    # the shipped policy under a cheaper ``--solver``): one CMA-ES per knot that misses most on
+    # the validation's own grid, then the validation.
+    "refine": {
+        "grid": PAPER_GRID,
+        "score": {"starts": ["rest", "walking"], "seeds": 1, "duration": 10.0},
+        "stages": [
+            {"name": "knots", "kind": "knot_es", "max_knots": 10,
+             "sweep": {"starts": ["rest", "walking"], "seeds": 3, "duration": 20.0},
+             "es": {"base": "grid", "popsize": 16, "generations": 25, "sigma": 0.3, "seeds": 8,
+                    "push_force": [0.0], "start": ["walking", "rest"], "duration": 10.0,
+                    "first_seed": 2000}},
+            {"name": "validate", "kind": "validate",
+             "grid": {"starts": ["rest", "walking"], "seeds": 3, "duration": 20.0},
+             "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
+        ],
+    },
     # The paper's grid where no GPU can be had: the same chain, smaller (walking starts, 6 s
     # runs, coarser sweeps, a short knot ES), about half an hour on a 2-core CPU.
     "cpu": {
@@ -155,7 +172,7 @@ def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
     base = over.pop("base", "paper")
     if base not in PRESETS:
         raise ValueError(f"config base {base!r} is not a preset {sorted(PRESETS)}")
-    unknown = set(over) - {"grid", "score", "stages"}
+    unknown = set(over) - {"grid", "score", "stages", "solver"}
     if unknown:
         raise ValueError(f"unknown tune config keys {sorted(unknown)}")
     return validate(run_folder.merge(PRESETS[base], over))
@@ -163,7 +180,12 @@ def resolve_config(name_or_path: str | None, *, quick: bool = False) -> dict:
 
 def validate(cfg: dict) -> dict:
     """Check a tune config: a grid of finite speeds > 0 and slopes, stages of known kinds with
-    distinct names and known keys."""
+    distinct names and known keys, an optional ``solver`` (a ``--solver`` text: every stage
+    simulates with it and the policy records it)."""
+    if cfg.get("solver"):
+        from mjx_walk import model
+
+        model.parse_solver(str(cfg["solver"]))  # ValueError with one line
     g = cfg.get("grid") or {}
     speeds, slopes = g.get("speeds"), g.get("slopes_deg")
     if not speeds or not slopes:
@@ -356,6 +378,8 @@ def _es_config(ctx: Context, st: dict) -> dict:
     cfg.update({"speeds": list(ctx.cfg["grid"]["speeds"]),
                 "slopes_deg": list(ctx.cfg["grid"]["slopes_deg"])})
     cfg.update(over)
+    if ctx.cfg.get("solver"):
+        cfg["solver"] = ctx.cfg["solver"]
     return cfg
 
 
@@ -557,7 +581,9 @@ def tune(out: str | Path, *, config: dict | None = None, robot: dict | None = No
                                                        "base": base_name}, spec=spec)
     elif resume:
         base = policy_io.load_policy(out / "base.npz", spec)[0]
-    ctx = Context(cfg, out, seed, sim_of(spec), progress, base)
+    solver = model.parse_solver(cfg.get("solver"))
+    ctx = Context(cfg, out, seed, sim_of(spec, None, solver), progress, base)
+    tag = {"solver": cfg["solver"]} if solver else {}  # replay and grid run the policy so
     rec_path = out / "stages.jsonl"
     records = ([json.loads(x) for x in rec_path.read_text().splitlines() if x.strip()]
                if resume and rec_path.exists() else [])
@@ -590,12 +616,12 @@ def tune(out: str | Path, *, config: dict | None = None, robot: dict | None = No
                "score_before": _brief(score_before), "score_after": _brief(score_after),
                "adopted": adopted, **res.info}
         policy_io.save_policy(folder / "policy.npz", res.params,
-                              {"optimiser": f"mjx-walk tune stage {st['name']}", "seed": seed},
-                              spec=spec)
+                              {"optimiser": f"mjx-walk tune stage {st['name']}", "seed": seed,
+                               **tag}, spec=spec)
         records.append(rec)
         policy_io.atomic_write_text(rec_path, "".join(json.dumps(r) + "\n" for r in records))
         params = res.params
-    meta = {"optimiser": "mjx-walk tune", "seed": seed,
+    meta = {"optimiser": "mjx-walk tune", "seed": seed, **tag,
             "grid": cfg["grid"], "tune": {"config": cfg, "robot": robot or {},
                                           "base": base_name, "stages": records}}
     policy_io.save_policy(out / "policy.npz", params, dict(meta, robot=robot or {}), spec=spec)
