@@ -242,20 +242,22 @@ def run(sizes: list[int], duration: float, *, peers: bool = False,
         cpu_runner: bool = False, levers: bool = False,
         peer_sizes: list[int] | None = None, lever_size: int | None = None,
         spec: robot.RobotSpec | None = None, physics: bool = True,
-        terrain=None) -> Iterator[dict]:
+        terrain=None, solver: tuple = ()) -> Iterator[dict]:
     """Yield one measurement dict per batch size (and per peer / lever when asked);
     ``physics``: after each closed-loop row its physics-only reference
     (:func:`physics_only_throughput`, with ``closed_loop_ratio``); ``spec``: the robot
     (``--robot``; default the shipped one); ``terrain``: after each closed-loop row on the flat
-    floor, the same batch with every environment on its own ground of it (``--terrain``)."""
+    floor, the same batch with every environment on its own ground of it (``--terrain``);
+    ``solver``: MuJoCo solver overrides of the closed-loop and physics-only rows (``--solver``).
+    """
     base = spec or robot.RobotSpec()
     for b in sizes:
-        closed = rollout_throughput(b, duration, spec)
+        closed = rollout_throughput(b, duration, spec, solver=solver)
         yield closed
         if terrain is not None:
-            yield rollout_throughput(b, duration, spec, terrain=terrain)
+            yield rollout_throughput(b, duration, spec, terrain=terrain, solver=solver)
         if physics:
-            ref = physics_only_throughput(b, duration, spec)
+            ref = physics_only_throughput(b, duration, spec, solver=solver)
             ref["closed_loop_ratio"] = closed["physics_steps_per_s"] / ref["physics_steps_per_s"]
             yield ref
     if levers:  # each of model.SOLVER_LEVERS at one batch, closed loop then physics alone

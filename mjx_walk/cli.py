@@ -834,9 +834,15 @@ def cmd_bench(a) -> int:
             from None
     spec = _robot_spec(a)
     ter = _terrain_arg(a, [1.6])  # bench cycles speeds 0.4-1.6 m/s
+    from mjx_walk import model
+
+    try:
+        solver = model.parse_solver(a.solver)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
                          levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch,
-                         spec=spec, physics=not a.no_physics, terrain=ter):
+                         spec=spec, physics=not a.no_physics, terrain=ter, solver=solver):
         print(json.dumps(rec), flush=True)
     return 0
 
@@ -1028,6 +1034,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also each cheaper solver setting (model.SOLVER_LEVERS)")
     p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
     p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")
+    p.add_argument("--solver", default=None,
+                   help="MuJoCo solver overrides of the closed-loop and physics-only rows "
+                        "(grid --solver's KEY=VALUE,...)")
     _robot_flag(p)
     _terrain_flag(p)
     p.set_defaults(fn=cmd_bench)

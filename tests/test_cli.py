@@ -172,6 +172,47 @@ def test_grid_solver_overrides_reach_both_runners_and_are_recorded(tmp_path):
         assert cli.main(["grid", "--solver", bad]) == 2
 
 
+def test_a_policy_runs_under_the_solver_it_was_tuned_with(tmp_path):
+    """A policy file that records a solver (``tune --solver``) runs under it in ``grid`` and
+    ``replay`` (CPU and MJX) unless ``--solver`` says otherwise (``''``: the nominal settings);
+    tune and ES configs carry it into their Sim; a bad one exits 2."""
+    import json
+
+    from mjx_walk import policy_io, rollout
+    from mjx_walk.optim import es, problem, tune
+
+    params = policy_io.load_policy(policy_io.SHIPPED)[0]
+    pol = tmp_path / "fast.npz"
+    policy_io.save_policy(pol, params, {"solver": "iterations=2,ls_iterations=4"})
+    flags = ["--speeds", "0.6", "--slopes", "0", "--duration", "0.3", "--backend", "cpu",
+             "--workers", "1", "--policy", str(pol)]
+    for extra, want in (([], {"iterations": 2, "ls_iterations": 4}),
+                        (["--solver", "iterations=1,ls_iterations=4"],
+                         {"iterations": 1, "ls_iterations": 4}),
+                        (["--solver", ""], None)):
+        (r,) = cli.grid_runs(flags + extra)
+        assert r.get("solver") == want
+    out = tmp_path / "r.json"
+    assert cli.main(["replay", "--policy", str(pol), "--duration", "0.3", "--backend", "cpu",
+                     "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["solver"] == {"iterations": 2, "ls_iterations": 4}
+    sim = rollout._replay_fn(0.3, 5, False, False, None, (("iterations", 2),))[0]  # MJX replay's
+    assert int(sim.m.opt.iterations) == 2
+    bad = tmp_path / "bad.npz"
+    policy_io.save_policy(bad, params, {"solver": "iterations=zero"})
+    assert cli.main(["grid", "--policy", str(bad), "--duration", "0.3"]) == 2
+    assert cli.main(["tune", "--out", str(tmp_path / "t"), "--solver", "cone=round"]) == 2
+    assert not (tmp_path / "t").exists()
+    cfg = dict(tune.resolve_config("refine"), solver="iterations=2,ls_iterations=4")
+    ctx = tune.Context(tune.validate(cfg), tmp_path)
+    ec = es.validate(dict(tune._es_config(ctx, cfg["stages"][0]), regions="knot",
+                          knots=[[0.4, 10.0]]))
+    sim = problem.Problem(ec).sim
+    assert (int(sim.m.opt.iterations), int(sim.m.opt.ls_iterations)) == (2, 4)
+    with pytest.raises(ValueError, match="solver"):
+        es.validate(dict(ec, solver="iterations=-1"))
+
+
 @pytest.mark.parametrize("cmd", ["train-es", "train-ppo", "train-ip"])
 def test_resume_into_another_runs_folder_exits_2_and_keeps_it(cmd, tmp_path):
     """Every train-* command refuses ``--resume`` into a folder of another config or seed

@@ -86,3 +86,32 @@ def test_speed_trim_brings_1_3ms_at_2_5deg_to_speed(runner, shipped):
     assert shipped["speed_trim"][..., 0].any()
     assert metrics.acceptance(on), (on["fell"], on["mean_speed"], on["cadence_steps_per_s"])
     assert not off["fell"] and off["mean_speed"] < 0.9 * 1.3  # far below (about 0.97 m/s)
+
+
+FAST_CELLS = [(0.2, 10.0), (0.4, 10.0), (0.6, 0.0), (1.4, 10.0), (1.8, -5.0), (1.8, 10.0),
+              (2.0, -10.0), (2.0, 10.0)]
+
+
+@pytest.fixture(scope="module")
+def fast():
+    from mjx_walk import model
+
+    params, meta, _ = policy_io.load_policy("checkpoints/fast.npz")
+    solver = model.parse_solver(meta["solver"])
+    assert dict(solver) == {"iterations": 2, "ls_iterations": 4}
+    return params, cpu.Runner(solver=solver)
+
+
+@pytest.mark.parametrize("speed,slope", FAST_CELLS)
+def test_fast_policy_walks_under_its_cheaper_solver(fast, speed, slope):
+    """``checkpoints/fast.npz`` (the shipped policy refined by ``mjx-walk tune --config refine
+    --solver iterations=2,ls_iterations=4``) records its solver and, in plain MuJoCo under it,
+    meets the grid's acceptance from rest in 20 s: at 0.4 m/s, +10 deg and 1.8 m/s, -5 deg,
+    where the shipped policy under that solver walks too slowly from rest (0.34 and 0.97 m/s in
+    both runners), at the knots the refine stage tuned (1.8 m/s at +10 deg, 2.0 m/s at -10
+    deg) and at corners of the grid (each within 5 % of the command when measured)."""
+    params, runner = fast
+    r, _ = cpu.replay_json(runner, params, scenario.make(speed, slope, None, "rest", 0), 20.0,
+                           policy="fast")
+    assert metrics.acceptance(r), {k: r[k] for k in (
+        "fell", "fall_time_s", "mean_speed", "mean_stance_knee_deg", "cadence_steps_per_s")}
