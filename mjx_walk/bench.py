@@ -85,7 +85,8 @@ def rollout_throughput(batch: int, duration: float, spec: robot.RobotSpec | None
     rec = {"name": "mjx_walk_closed_loop", "batch": batch, "physics_steps": steps,
            "physics_steps_per_s": batch * steps / best, "wall_s": best, "compile_s": compile_s,
            "realtime_factor": batch * duration / best, "fell_fraction": fell,
-           "iterations": s.iterations, "ls_iterations": s.ls_iterations,
+           "iterations": int(sim.m.opt.iterations),
+           "ls_iterations": int(sim.m.opt.ls_iterations),  # as solved (--solver included)
            "model_hash": robot.model_hash(s)}
     if sim.uneven:
         rec["terrain"] = sim.terrain.spec
