@@ -37,6 +37,10 @@ def test_es_improves_fitness(es_run):
     assert best > first + 0.25, (first, best)
     assert float(rows[-1]["term_knee"]) > float(rows[0]["term_knee"])
     assert len(rows) == CFG["generations"]
+    # each generation's batched rollout is timed on its own (the rest is the ES's overhead)
+    walls = [0.0] + [float(x["wall_s"]) for x in rows]
+    for x, w0, w1 in zip(rows, walls[:-1], walls[1:], strict=True):
+        assert 0.0 < float(x["rollout_s"]) <= w1 - w0 + 2e-3, (x, w0, w1)
 
 
 def test_es_beats_random_search_at_equal_evaluations(es_run, default_params):

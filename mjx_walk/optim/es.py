@@ -272,6 +272,7 @@ def train(
         z, state = ask(k_ask, state, hp)
         if g == 0:  # the starting point itself is a candidate: the best never falls below it
             z = z.at[:, 0].set(0.0)
+        t_eval = time.perf_counter()
         if sharding is None:
             fit, means = eval_fn(z)
         else:  # every process holds the same z; each device simulates its slice of it
@@ -280,6 +281,8 @@ def train(
             fit, means = jax.tree_util.tree_map(
                 lambda a: jnp.asarray(multihost_utils.process_allgather(a, tiled=True)),
                 eval_fn(zg))
+        jax.block_until_ready(fit)
+        rollout_s = time.perf_counter() - t_eval  # the batched rollout; the rest is overhead
         fit = jnp.where(jnp.isfinite(fit), fit, -1e6)
         state, _ = tell(k_tell, z, -fit, state, hp)  # evosax minimises
         fit_np, z_np = np.asarray(fit), np.asarray(z, dtype=np.float64)  # one host sync
@@ -294,7 +297,8 @@ def train(
         wall = time.perf_counter() - t0
         row = {"iteration": g, "fitness_best": float(best_f.mean()),
                "fitness_mean": float(fit_np.mean()), "fitness_gen_best": float(gen_best.mean()),
-               "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3)}
+               "env_steps": steps_per_gen * (g + 1), "wall_s": round(wall, 3),
+               "rollout_s": round(rollout_s, 4)}
         row.update({f"term_{k}": float(np.asarray(v)[np.arange(R), i].mean())
                     for k, v in means.items()})
         if labels:
@@ -364,6 +368,8 @@ def train_es(out: str | Path, *, config: dict | None = None, seed: int = 0, resu
         if (out / "metrics.csv").exists():
             with open(out / "metrics.csv") as f:
                 rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= step]
+            if rows and "rollout_s" not in rows[0]:  # a run started before the column
+                rows = [dict(r, rollout_s="") for r in rows]
 
     pbar = None
     if progress:
