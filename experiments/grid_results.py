@@ -13,7 +13,6 @@ speed over the last 5 s is within 10 % of the command, its mean stance-knee flex
 """
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -122,7 +121,7 @@ def main() -> None:
         "off_grid": off,
     }
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "grid.json", json.dumps(res, indent=1))
+    atomic_write_text(out / "grid.json", report.dumps(res) + "\n")
     md = [f"# Grid results: `{res['policy']}`", "",
           f"{a.duration:g} s runs from rest and from a walking start, seeds 0..{a.seeds - 1}; "
           f"accepted = {res['acceptance']}.", ""]

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_walk import cli, evaluate, host
+from mjx_walk import cli, evaluate, host, report
 from mjx_walk.metrics import acceptance
 from mjx_walk.policy_io import atomic_write_text
 
@@ -531,18 +531,6 @@ def _slim(x):
     return x
 
 
-def _dumps(x, ind: int = 0) -> str:
-    """JSON of ``x``, indented, with each object or list that holds no other (a run, a basin
-    cell) on one line: a line per run."""
-    pad = " " * ind
-    if isinstance(x, dict) and any(isinstance(v, (dict, list)) for v in x.values()):
-        items = [f"{pad} {json.dumps(k)}: {_dumps(v, ind + 1).lstrip()}" for k, v in x.items()]
-        return pad + "{\n" + ",\n".join(items) + "\n" + pad + "}"
-    if isinstance(x, list) and any(isinstance(v, (dict, list)) for v in x):
-        return pad + "[\n" + ",\n".join(_dumps(v, ind + 1) for v in x) + "\n" + pad + "]"
-    return pad + json.dumps(x)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--policy", default=str(ROOT / "checkpoints" / "default.npz"))
@@ -580,7 +568,7 @@ def main() -> None:
         elif old.get(SECTION_KEYS[name]):
             data[SECTION_KEYS[name]] = old[SECTION_KEYS[name]]
     data = _slim(data)
-    atomic_write_text(out / "robustness.json", _dumps(data) + "\n")
+    atomic_write_text(out / "robustness.json", report.dumps(data) + "\n")
     write_figures(out, data)
     write_report(out, data)
     print(f"wrote {out}/robustness.json, robustness.md and figures")

@@ -605,23 +605,14 @@ def _basin_grid(a, basin, params, imps, phases, var, rspec, outs) -> int:
     from mjx_walk.policy_io import atomic_write_text
 
     if outs["json"]:  # compact: a grid sweep is thousands of cells (floats to 1e-4)
-        atomic_write_text(outs["json"], json.dumps(_rounded(r, 4), separators=(",", ":")) + "\n")
+        from mjx_walk.report import rounded
+
+        atomic_write_text(outs["json"], json.dumps(rounded(r), separators=(",", ":")) + "\n")
     if outs["plot"]:
         from mjx_walk import plots_basin
 
         plots_basin.reach_grid_figure(r, outs["plot"])
     return 0
-
-
-def _rounded(obj, digits: int):
-    """``obj`` (JSON data) with every float rounded to ``digits`` decimals."""
-    if isinstance(obj, float):
-        return round(obj, digits)
-    if isinstance(obj, dict):
-        return {k: _rounded(v, digits) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_rounded(v, digits) for v in obj]
-    return obj
 
 
 # ---- training / export / bench ------------------------------------------------------------------

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from mjx_walk import basin, cli
+from mjx_walk import basin, cli, report
 
 
 def test_grid_push_sweep_writes_every_cell_and_matches_single_basins(tmp_path, capsys):
@@ -42,7 +42,7 @@ def test_grid_push_sweep_writes_every_cell_and_matches_single_basins(tmp_path, c
                         backend="cpu", policy="checkpoints/default.npz", workers=1)
     keys = ("survived", "recovery_steps", "peak_speed", "push_start_s")
     # (the sweep's JSON rounds its floats to 1e-4)
-    assert [[c[k] for k in keys] for c in cli._rounded(one["cells"], 4)] == \
+    assert [[c[k] for k in keys] for c in report.rounded(one["cells"])] == \
         [[c[k] for k in keys] for c in r["commands"][1]["cells"]]
     # a command without a reference step (no two touchdowns after 1.9 s of 2 s) is reported
     bs = basin.measure_many(params, [basin.BasinSpec(speed=1.0, impulses=(20.0,), phases=(0.0,),
