@@ -15,7 +15,6 @@ uniform draw per run from ``numpy.random.default_rng(draw_seed)`` in that order,
 from __future__ import annotations
 
 import dataclasses
-import functools
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -266,16 +265,10 @@ def sim_of(robot=None, terrain=None, solver: tuple = ()):
     (a height-field floor) where ``terrain`` is not flat, with MuJoCo ``solver`` overrides,
     built once per process (so the rollouts compiled for it are reused: every uneven terrain
     shares one Sim)."""
+    from mjx_walk import rollout
     from mjx_walk import terrain as T
 
-    return _sim(robot, T.nonflat(terrain) is not None, tuple(solver))
-
-
-@functools.lru_cache(maxsize=8)
-def _sim(robot, uneven: bool, solver: tuple = ()):
-    from mjx_walk import rollout
-
-    return rollout.Sim(robot, uneven=uneven, solver=solver)
+    return rollout.shared_sim(robot, T.nonflat(terrain) is not None, tuple(solver))
 
 
 def run(params: dict, sweep: Sweep, *, backend: str = "mjx", policy: str = "",

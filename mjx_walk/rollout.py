@@ -190,9 +190,18 @@ def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
     return jax.jit(fn) if jit else fn
 
 
+@functools.lru_cache(maxsize=16)
+def shared_sim(spec: robot.RobotSpec | None = None, uneven: bool = False,
+               solver: tuple = ()) -> Sim:
+    """The process's one :class:`Sim` of a robot (None: the shipped one), floor kind and solver
+    overrides: this module's cached rollouts and :func:`mjx_walk.evaluate.sim_of` all build on
+    it, so a model is compiled once per process and the programs traced for it are reused."""
+    return Sim(spec, uneven=uneven, solver=tuple(solver))
+
+
 @functools.lru_cache(maxsize=4)
 def _cached(duration: float, vary: bool = False, uneven: bool = False):
-    sim = Sim(uneven=uneven)
+    sim = shared_sim(None, uneven)
     return sim, make_batch_rollout(sim, duration, vary=vary)
 
 
@@ -222,7 +231,7 @@ def evaluate(params_P: dict, scn: Scenario, duration: float, *, sim: Sim | None 
 
 @functools.lru_cache(maxsize=4)
 def _touchdown_fn(duration: float, vary: bool, spec: robot.RobotSpec | None):
-    sim = Sim(spec)
+    sim = shared_sim(spec)
     f = episode_fn(sim, duration, vary=vary)
 
     def one(p, s, q, v):
@@ -251,7 +260,7 @@ def touchdowns(params: dict, scns: list[Scenario], duration: float, *, vary: boo
 @functools.lru_cache(maxsize=4)
 def _replay_fn(duration: float, log_every: int, vary: bool = False, uneven: bool = False,
                spec: robot.RobotSpec | None = None, solver: tuple = ()):
-    sim = Sim(spec, uneven=uneven, solver=solver)
+    sim = shared_sim(spec, uneven, solver)
     return sim, jax.jit(episode_fn(sim, duration, log_every=log_every, vary=vary))
 
 

@@ -196,10 +196,10 @@ class Problem:
         uneven = self.terrain is not None or (sim is not None and sim.uneven)
         if ((self.terrain is not None and (sim is None or not sim.uneven))
                 or (solver is not None and (sim.solver if sim is not None else ()) != solver)):
-            sim = rollout.Sim(sim.spec if sim is not None else None, uneven=uneven,
-                              solver=solver if solver is not None else
-                              (sim.solver if sim is not None else ()))
-        self.sim = sim or rollout.Sim()
+            sim = rollout.shared_sim(sim.spec if sim is not None else None, uneven,
+                                     solver if solver is not None else
+                                     (sim.solver if sim is not None else ()))
+        self.sim = sim or rollout.shared_sim()
         self.duration = float(cfg["duration"])
         self.scn = scenarios_of(cfg)
         self.vary = bool(cfg.get("variation"))
