@@ -831,10 +831,22 @@ def cmd_bench(a) -> int:
         solver = model.parse_solver(a.solver)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    out = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
+    records = []
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,
                          levers=a.levers, peer_sizes=peer_sizes, lever_size=a.lever_batch,
                          spec=spec, physics=not a.no_physics, terrain=ter, solver=solver):
         print(json.dumps(rec), flush=True)
+        records.append(rec)
+    from mjx_walk.policy_io import atomic_write_text
+
+    if out["json"]:
+        atomic_write_text(out["json"], "".join(json.dumps(r) + "\n" for r in records))
+    if out["plot"]:
+        from mjx_walk import plots
+
+        dev = next((r["device"] for r in records if "device" in r), "")
+        plots.bench_curves(records, out["plot"], title=f"mjx-walk bench, {dev}")
     return 0
 
 
@@ -1025,6 +1037,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also each cheaper solver setting (model.SOLVER_LEVERS)")
     p.add_argument("--peer-batch", default=None, help="batch sizes for the peers")
     p.add_argument("--lever-batch", type=int, default=None, help="batch size for the levers")
+    p.add_argument("--json", default=None, help="also write the rows to this JSON-lines file")
+    p.add_argument("--plot", default=None,
+                   help="PNG of physics steps/s against batch, one line per kind of row")
     p.add_argument("--solver", default=None,
                    help="MuJoCo solver overrides of the closed-loop and physics-only rows "
                         "(grid --solver's KEY=VALUE,...)")

@@ -210,3 +210,31 @@ def _accepted(cells: list[dict]) -> list[bool]:
     from mjx_walk.metrics import acceptance
 
     return [bool(acceptance(c)) for c in cells]
+
+
+BENCH_LABELS = {"mjx_walk_closed_loop": "closed loop (descriptive controller, MJX)",
+                "mjx_physics_only": "MJX physics alone (recorded walking states)",
+                "mujoco_rollout": "mujoco.rollout, open loop, all host threads",
+                "brax_walker2d": "Brax walker2d (MJX, random actions)"}
+
+
+def bench_curves(records: list[dict], path: str | Path, title: str = "") -> None:
+    """Physics steps/s against batch size, one line per kind of ``mjx-walk bench`` row (the
+    closed loop, physics alone, the peers), from one run's records; rows of a lever or a
+    terrain are left out (they are one batch each)."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for name, label in BENCH_LABELS.items():
+        rows = sorted((r for r in records if r.get("name") == name and "lever" not in r
+                       and "terrain" not in r and "solver" not in r),
+                      key=lambda r: r["batch"])
+        if rows:
+            ax.plot([r["batch"] for r in rows], [r["physics_steps_per_s"] for r in rows],
+                    "o-", label=label)
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("batch (environments)")
+    ax.set_ylabel("physics steps / s")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    _save(fig, path)

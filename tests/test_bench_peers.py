@@ -127,3 +127,29 @@ def test_cli_prints_json_lines(capsys: pytest.CaptureFixture[str]) -> None:
     lines = capsys.readouterr().out.strip().splitlines()
     rows = [json.loads(line) for line in lines]
     assert [r["batch"] for r in rows] == [4, 8]
+
+
+def test_bench_plot_draws_each_kind_of_row_against_batch(tmp_path) -> None:
+    """``bench --plot``'s figure: one line per kind of row from measured rows (a lever's row is
+    left out); a --plot or --json path that is a directory exits 2 before anything runs."""
+    from mjx_walk import cli, plots
+
+    rows = bench_peers.bench_mujoco_rollout(PLANAR_XML, [4, 8], steps=50, nthread=1)
+    fake = [dict(rows[0], name="mjx_physics_only", lever="iterations 1, ls 4")]
+    out = tmp_path / "bench.png"
+    plots.bench_curves(rows + fake, out, title="test")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    lines = []
+    orig = plt.subplots
+    try:  # the axes the figure was drawn on: one line (mujoco_rollout), two points
+        plt.subplots = lambda *a, **k: (fig, ax)
+        plots.bench_curves(rows + fake, tmp_path / "again.png")
+        lines = ax.get_lines()
+    finally:
+        plt.subplots = orig
+    assert len(lines) == 1 and list(lines[0].get_xdata()) == [4, 8]
+    for flag in ("--plot", "--json"):
+        assert cli.main(["bench", "--batch", "2", flag, str(tmp_path)]) == 2
