@@ -110,6 +110,22 @@ PRESETS: dict[str, dict] = {
              "heldout": {"runs": 1000, "seed": 7, "duration": 20.0}},
         ],
     },
+    # ``refine`` where no GPU can be had (the cpu preset's knot ES and validation), for
+    # example a robot's cpu-tuned policy: ``--config cpu_refine --base POLICY.npz``.
+    "cpu_refine": {
+        "grid": PAPER_GRID,
+        "score": {"starts": ["walking"], "seeds": 1, "duration": 6.0},
+        "stages": [
+            {"name": "knots", "kind": "knot_es", "max_knots": 8,
+             "sweep": {"starts": ["rest", "walking"], "seeds": 1, "duration": 10.0},
+             "es": {"base": "grid", "popsize": 8, "generations": 8, "sigma": 0.4, "seeds": 2,
+                    "push_force": [0.0], "start": ["walking"], "duration": 6.0,
+                    "first_seed": 3000}},
+            {"name": "validate", "kind": "validate",
+             "grid": {"starts": ["rest", "walking"], "seeds": 1, "duration": 10.0},
+             "heldout": {"runs": 100, "seed": 7, "duration": 10.0}},
+        ],
+    },
     # The paper's grid where no GPU can be had: the same chain, smaller (walking starts, 6 s
     # runs, coarser sweeps, a short knot ES), about half an hour on a 2-core CPU.
     "cpu": {
