@@ -843,9 +843,11 @@ def cmd_bench(a) -> int:
     if out["json"]:
         atomic_write_text(out["json"], "".join(json.dumps(r) + "\n" for r in records))
     if out["plot"]:
-        from mjx_walk import plots
+        from mjx_walk import host, plots
 
         dev = next((r["device"] for r in records if "device" in r), "")
+        if dev.startswith("cpu"):
+            dev = host.cpu_description()
         plots.bench_curves(records, out["plot"], title=f"mjx-walk bench, {dev}")
     return 0
 
