@@ -715,7 +715,16 @@ def cmd_tune(a) -> int:
     base_name = run.get("base", a.base) if own and a.base == "defaults" else a.base
     if a.time_budget is not None:
         _finite("time-budget", a.time_budget, 1.0, 1e7)
-    base = None if base_name == "defaults" or own else _load(a.base)[0]
+    if base_name == "defaults" or own:
+        base = None
+    else:  # a policy of the robot being tuned, or of the shipped robot (a warm start)
+        from mjx_walk import model
+
+        try:
+            spec = model.spec_from_overrides(robot) if robot else None
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        base = _load_base(a.base, spec)[0]
     try:
         r = tune.tune(a.out, config=cfg, robot=robot, base=base, base_name=base_name,
                       seed=a.seed, time_budget_s=a.time_budget, resume=a.resume)

@@ -213,6 +213,24 @@ def test_a_policy_runs_under_the_solver_it_was_tuned_with(tmp_path):
         es.validate(dict(ec, solver="iterations=-1"))
 
 
+def test_tune_starts_from_a_policy_of_the_robot_it_tunes(tmp_path, monkeypatch):
+    """``tune --robot R --base P``: P may be a policy of robot R (its own earlier tune) or of
+    the shipped robot (a warm start); another robot's policy exits 2."""
+    from mjx_walk import policy_io
+    from mjx_walk.optim import tune
+
+    got = []
+    monkeypatch.setattr(tune, "tune", lambda out, **kw: got.append(kw) or
+                        {"finished": True, "policy": None, "stages": []})
+    ll = "models/robots/long_legs.json"
+    for base in ("checkpoints/robots/long_legs.npz", str(policy_io.SHIPPED)):
+        assert cli.main(["tune", "--out", str(tmp_path / "t"), "--robot", ll,
+                         "--base", base, "--config", "cpu_refine"]) == 0
+    assert len(got) == 2 and all(kw["base"] is not None for kw in got)
+    assert cli.main(["tune", "--out", str(tmp_path / "t"), "--robot", ll,
+                     "--base", "checkpoints/robots/heavy.npz"]) == 2
+
+
 @pytest.mark.parametrize("cmd", ["train-es", "train-ppo", "train-ip"])
 def test_resume_into_another_runs_folder_exits_2_and_keeps_it(cmd, tmp_path):
     """Every train-* command refuses ``--resume`` into a folder of another config or seed
