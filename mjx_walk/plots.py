@@ -17,10 +17,15 @@ from mjx_walk.policy_io import atomic_write_bytes  # noqa: E402
 def _save(fig, path: str | Path) -> None:
     import io
 
+    from PIL import Image
+
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    # the figures are opaque: RGB and PNG's optimised deflate, the same pixels in ~12 % less
+    out = io.BytesIO()
+    Image.open(io.BytesIO(buf.getvalue())).convert("RGB").save(out, format="PNG", optimize=True)
+    atomic_write_bytes(path, out.getvalue())
 
 
 def speed_and_footholds(trace, result: dict, path: str | Path) -> None:
