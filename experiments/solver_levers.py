@@ -97,13 +97,13 @@ def _earlier(a) -> dict:
 
 def _write(a, rows: dict) -> None:
     machine = (host.cpu_description() + ", plain MuJoCo" if a.backend == "cpu"
-               else "MJX on " + _device())
+               else "MJX on " + host.device_description())
+    rows = {k: rows[k] for k in LEVERS if k in rows}
     for r in rows.values():  # each lever says where it was measured (a subset run adds rows)
         r.setdefault("machine", machine)
     data = {"policy": a.policy, "backend": a.backend, "machine": machine,
             "grid_flags": " ".join(FLAGS), "levers": rows}
     out = Path(a.out)
-    rows = {k: rows[k] for k in LEVERS if k in rows}
     stem = _stem(a)
     atomic_write_text(out / f"{stem}.json", json.dumps(data, indent=1) + "\n")
     md = ["# The shipped policy under cheaper solver settings", "",
@@ -125,15 +125,6 @@ def _write(a, rows: dict) -> None:
                "policy (as `mjx-walk bench`), on " + b["device"] + "."]
     atomic_write_text(out / f"{stem}.md", "\n".join(md) + "\n")
     print(f"wrote {out}/{stem}.json and .md")
-
-
-
-
-def _device() -> str:
-    import jax
-
-    d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', '')}"
 
 
 if __name__ == "__main__":

@@ -30,8 +30,7 @@ def _device_info() -> dict:
         mem = stats.get("peak_bytes_in_use")
     except Exception:  # CPU devices have no memory stats
         mem = None
-    return {"device": f"{d.platform}:{getattr(d, 'device_kind', '')}", "peak_bytes": mem,
-            "jax": jax.__version__}
+    return {"device": host.device_description(), "peak_bytes": mem, "jax": jax.__version__}
 
 
 def _policy(spec: robot.RobotSpec | None) -> dict:
@@ -252,28 +251,27 @@ def run(sizes: list[int], duration: float, *, peers: bool = False,
     ``solver``: MuJoCo solver overrides of the closed-loop and physics-only rows (``--solver``).
     """
     base = spec or robot.RobotSpec()
+
+    def reference(closed: dict, b: int, solver: tuple) -> dict:
+        ref = physics_only_throughput(b, duration, spec, solver=solver)
+        ref["closed_loop_ratio"] = closed["physics_steps_per_s"] / ref["physics_steps_per_s"]
+        return ref
+
     for b in sizes:
         closed = rollout_throughput(b, duration, spec, solver=solver)
         yield closed
         if terrain is not None:
             yield rollout_throughput(b, duration, spec, terrain=terrain, solver=solver)
         if physics:
-            ref = physics_only_throughput(b, duration, spec, solver=solver)
-            ref["closed_loop_ratio"] = closed["physics_steps_per_s"] / ref["physics_steps_per_s"]
-            yield ref
+            yield reference(closed, b, solver)
     if levers:  # each of model.SOLVER_LEVERS at one batch, closed loop then physics alone
         b = lever_size or max(sizes)
         for name, text in robot.SOLVER_LEVERS.items():
-            solver = robot.parse_solver(text)
-            closed = rollout_throughput(b, duration, spec, solver=solver)
-            closed["lever"] = name
+            lever = robot.parse_solver(text)
+            closed = dict(rollout_throughput(b, duration, spec, solver=lever), lever=name)
             yield closed
             if physics:
-                ref = physics_only_throughput(b, duration, spec, solver=solver)
-                ref["lever"] = name
-                ref["closed_loop_ratio"] = (closed["physics_steps_per_s"]
-                                            / ref["physics_steps_per_s"])
-                yield ref
+                yield dict(reference(closed, b, lever), lever=name)
     if cpu_runner:
         yield cpu_runner_throughput(min(duration, 10.0), spec)
     if peers:

@@ -720,11 +720,7 @@ def cmd_tune(a) -> int:
     else:  # a policy of the robot being tuned, or of the shipped robot (a warm start)
         from mjx_walk import model
 
-        try:
-            spec = model.spec_from_overrides(robot) if robot else None
-        except ValueError as e:
-            raise UsageError(str(e)) from None
-        base = _load_base(a.base, spec)[0]
+        base = _load_base(a.base, model.spec_from_overrides(robot) if robot else None)[0]
     try:
         r = tune.tune(a.out, config=cfg, robot=robot, base=base, base_name=base_name,
                       seed=a.seed, time_budget_s=a.time_budget, resume=a.resume)
@@ -834,12 +830,7 @@ def cmd_bench(a) -> int:
             from None
     spec = _robot_spec(a)
     ter = _terrain_arg(a, [1.6])  # bench cycles speeds 0.4-1.6 m/s
-    from mjx_walk import model
-
-    try:
-        solver = model.parse_solver(a.solver)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    solver = _solver_of(a, {})  # bench walks no policy file: --solver or the nominal settings
     out = {k: _out_path(getattr(a, k)) for k in ("json", "plot")}
     records = []
     for rec in bench.run(sizes, a.duration, peers=a.peers, cpu_runner=a.cpu_runner,

@@ -22,3 +22,11 @@ def cpu_model() -> str:
 def cpu_description() -> str:
     """``"<model>, <n> cores"`` of this host."""
     return f"{cpu_model()}, {os.cpu_count()} cores"
+
+
+def device_description() -> str:
+    """JAX's first device as ``platform:kind`` (``gpu:NVIDIA H100 80GB HBM3``, ``cpu:cpu``)."""
+    import jax
+
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', '')}"

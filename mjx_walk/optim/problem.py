@@ -192,14 +192,15 @@ class Problem:
             self.idx = np.arange(self.x0.size)[None, :]
         self.n_regions, self.dim = self.idx.shape
         self.terrain = T.nonflat(T.parse(cfg["terrain"])) if cfg.get("terrain") else None
-        solver = robot.parse_solver(cfg.get("solver")) if "solver" in cfg else None
-        uneven = self.terrain is not None or (sim is not None and sim.uneven)
-        if ((self.terrain is not None and (sim is None or not sim.uneven))
-                or (solver is not None and (sim.solver if sim is not None else ()) != solver)):
-            sim = rollout.shared_sim(sim.spec if sim is not None else None, uneven,
-                                     solver if solver is not None else
-                                     (sim.solver if sim is not None else ()))
-        self.sim = sim or rollout.shared_sim()
+        # the given Sim, unless the config asks for a floor or a solver it lacks
+        spec, uneven, solver = ((sim.spec, sim.uneven, sim.solver) if sim is not None
+                                else (None, False, ()))
+        uneven = uneven or self.terrain is not None
+        if "solver" in cfg:
+            solver = robot.parse_solver(cfg["solver"])
+        if sim is None or (sim.uneven, sim.solver) != (uneven, solver):
+            sim = rollout.shared_sim(spec, uneven, solver)
+        self.sim = sim
         self.duration = float(cfg["duration"])
         self.scn = scenarios_of(cfg)
         self.vary = bool(cfg.get("variation"))

@@ -278,10 +278,9 @@ sim_of = evaluate.sim_of  # the robot's Sim, built once per process
 
 
 def _device() -> str:
-    import jax
+    from mjx_walk import host
 
-    d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', '')}"
+    return host.device_description()
 
 
 def _steps(n_runs: int, duration: float, sim) -> int:
