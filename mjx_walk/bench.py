@@ -153,8 +153,8 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
 
         def body(d, k):
             d = d.replace(ctrl=u_all[(i0 + k) % n_rec])
-            for _ in range(episode.CTRL_SUBSTEPS):
-                d = mjx.step(mx, d)
+            # the substeps as the closed loop runs them (rollout.control_step)
+            d = jax.lax.fori_loop(0, episode.CTRL_SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d)
             return d, None
 
         d, _ = jax.lax.scan(body, d, jnp.arange(n))

@@ -99,8 +99,8 @@ def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data,
     if hist is not None:
         hist, applied = variation.delay(jnp, hist, ctrl, scn.delay_steps)
     d2 = d.replace(ctrl=applied, xfrc_applied=episode.external_forces(jnp, mc, scn, t))
-    for _ in range(episode.CTRL_SUBSTEPS):
-        d2 = mjx.step(mx, d2)
+    # a loop, not unrolled: one physics step in the program (a CPU compile 35 % shorter)
+    d2 = jax.lax.fori_loop(0, episode.CTRL_SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d2)
     finite = jnp.isfinite(d2.qpos).all() & jnp.isfinite(d2.qvel).all()
     if hist is not None:
         return obs, ctrl, cs2, info, d2, finite, hist
@@ -182,11 +182,35 @@ def make_batch_rollout(sim: Sim, duration: float, *, regions: bool = False,
     ``vary=True``: each scenario's model and sensing variations apply (:func:`episode_fn`).
     """
     f = episode_fn(sim, duration, vary=vary)
-    k = 5 if sim.uneven else 4
-    over_scn = jax.vmap(lambda p, *a: f(p, *a)[0], in_axes=(None,) + (0,) * (k - 1))
-    fn = jax.vmap(over_scn, in_axes=(0,) + (None,) * (k - 1))
-    if regions:
-        fn = jax.vmap(fn, in_axes=(0,) * k)
+    one = jax.vmap(lambda p, *a: f(p, *a)[0])
+
+    def fn(params, *a):
+        # ONE vmap over every candidate x (region x) scenario pair, candidate-major (so a
+        # population axis split over devices stays split), not a vmap per axis: JAX batches a
+        # scan's body to a fixed point once per vmap level, and that tracing was half of a CPU
+        # compile. The candidates' parameters are broadcast over the scenarios.
+        if regions:  # (R, P, ...) -> (P, R, ...)
+            params = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), params)
+        n_p = jax.tree_util.tree_leaves(params)[0].shape[0]
+        lead_s = jax.tree_util.tree_leaves(a)[0].shape[:2 if regions else 1]  # (R,) S
+        k = len(lead_s)
+
+        def params_of(x):  # (P, (R,) rest) -> (P (R) S, rest)
+            x = jnp.broadcast_to(jnp.expand_dims(x, k), (n_p,) + lead_s + x.shape[k:])
+            return x.reshape((-1,) + x.shape[k + 1:])
+
+        def scenarios_of(x):  # ((R,) S, rest) -> (P (R) S, rest)
+            return jnp.broadcast_to(x, (n_p,) + x.shape).reshape((-1,) + x.shape[k:])
+
+        out = one(jax.tree_util.tree_map(params_of, params),
+                  *jax.tree_util.tree_map(scenarios_of, a))
+
+        def back(y):  # (P (R) S, ...) -> ((R,) P, S, ...)
+            y = y.reshape((n_p,) + lead_s + y.shape[1:])
+            return jnp.swapaxes(y, 0, 1) if regions else y
+
+        return jax.tree_util.tree_map(back, out)
+
     return jax.jit(fn) if jit else fn
 
 

@@ -137,13 +137,9 @@ def test_forward_mode_gradient_matches_finite_differences(default_params):
     v = rng.standard_normal(prob.x0.size)
     v /= np.linalg.norm(v)
     f0, dv = grad.directional(prob, z, v)
-    import jax
-    import jax.numpy as jnp
-
-    f = jax.jit(grad.objective(prob))
-    eps = 0.02
-    fd = (float(f(jnp.asarray(z + eps * v, jnp.float32)))
-          - float(f(jnp.asarray(z - eps * v, jnp.float32)))) / (2 * eps)
+    eps = 0.02  # the values at z +- eps v from the same compiled program
+    fd = (grad.directional(prob, z + eps * v, v)[0]
+          - grad.directional(prob, z - eps * v, v)[0]) / (2 * eps)
     assert abs(dv) > 1e-4
     np.testing.assert_allclose(dv, fd, rtol=0.1, atol=2e-3)
 

@@ -408,10 +408,10 @@ def test_es_fitness_sees_each_scenarios_ground(policy):
         es.validate(dict(cfg, terrain="hills:1"))
     cfg = dict(cfg, terrain="steps:0.1@0.3")
     prob = problem.Problem(cfg, policy)
-    f = jax.jit(prob._evaluate)  # one program for both grounds
+    f = jax.jit(problem.program(*prob._key))  # one program for both grounds
     z = jnp.zeros((1, 2, prob.dim), jnp.float32)
-    kerb, _ = f(z, prob._ground)
-    flat, _ = f(z, (jnp.zeros_like(prob._ground[0]),))
+    kerb, _ = f(z, dict(prob.data, ground=prob._ground))
+    flat, _ = f(z, dict(prob.data, ground=(jnp.zeros_like(prob._ground[0]),)))
     assert float(flat[0, 0]) > float(kerb[0, 0]) + 0.1, (float(flat[0, 0]), float(kerb[0, 0]))
     assert f._cache_size() == 1
 

@@ -9,6 +9,7 @@ meaningless across a fall, so refinement uses a smooth subset of the terms and s
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import jax
@@ -16,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mjx_walk.optim.problem import Problem
+from mjx_walk.optim.problem import Problem, program
 
 
 def objective(prob: Problem) -> Callable:
@@ -30,19 +31,40 @@ def objective(prob: Problem) -> Callable:
     return f
 
 
+def _one(key: tuple) -> Callable:
+    """``f(z, data) -> fitness`` of one vector z (D,) of a one-region problem (its program)."""
+    f = program(*key)
+    return lambda z, data: f(z[None, None, :], data)[0][0, 0]
+
+
+@functools.lru_cache(maxsize=8)
+def _jvp_program(key: tuple) -> Callable:
+    one = _one(key)
+    return jax.jit(lambda z, v, data: jax.jvp(lambda a: one(a, data), (z,), (v,)))
+
+
+@functools.lru_cache(maxsize=8)
+def _value_and_jacobian(key: tuple) -> Callable:
+    one = _one(key)
+    # one forward-mode pass: the jacobian, with the value as the auxiliary output
+    return jax.jit(lambda z, data: jax.jacfwd(lambda a: (one(a, data),) * 2, has_aux=True)(z))
+
+
+def _data(prob: Problem) -> dict:
+    return dict(prob.data, ground=prob._ground)
+
+
 def gradient(prob: Problem, z: np.ndarray) -> tuple[float, np.ndarray]:
     """(fitness, d fitness / d z) by forward mode at z."""
-    f = objective(prob)
-    val = jax.jit(f)(jnp.asarray(z, jnp.float32))
-    g = jax.jit(jax.jacfwd(f))(jnp.asarray(z, jnp.float32))
+    g, val = _value_and_jacobian(prob._key)(jnp.asarray(z, jnp.float32), _data(prob))
     return float(val), np.asarray(g)
 
 
 def directional(prob: Problem, z: np.ndarray, v: np.ndarray) -> tuple[float, float]:
-    """(fitness, derivative along v) with one ``jax.jvp``."""
-    f = objective(prob)
-    val, dv = jax.jit(lambda a, b: jax.jvp(f, (a,), (b,)))(
-        jnp.asarray(z, jnp.float32), jnp.asarray(v, jnp.float32))
+    """(fitness, derivative along v) with one ``jax.jvp`` (one compiled program per problem
+    shape: its value at any z comes from the same program)."""
+    val, dv = _jvp_program(prob._key)(jnp.asarray(z, jnp.float32),
+                                      jnp.asarray(v, jnp.float32), _data(prob))
     return float(val), float(dv)
 
 
@@ -51,14 +73,13 @@ def refine(prob: Problem, z0: np.ndarray, steps: int = 5, lr: float = 0.02) -> d
 
     Returns ``{"z": best z, "history": [fitness per step], "improved": bool}``.
     """
-    f = objective(prob)
-    vg = jax.jit(lambda z: (f(z), jax.jacfwd(f)(z)))
+    vj, data = _value_and_jacobian(prob._key), _data(prob)
     opt = optax.adam(lr)
     z = jnp.asarray(z0, jnp.float32)
     state = opt.init(z)
     hist, best_f, best_z = [], -np.inf, np.asarray(z0)
     for _ in range(steps):
-        val, g = vg(z)
+        g, val = vj(z, data)
         val = float(val)
         hist.append(val)
         if val > best_f:

@@ -7,6 +7,7 @@ Shared by the ES loop (:mod:`mjx_walk.optim.es`) and the gradient refinement
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -209,17 +210,22 @@ class Problem:
         per = n // self.n_regions  # scenarios are speed-major: region r is a contiguous block
         q, v = self.sim.initial_states(self.scn)
         shape = (self.n_regions, per)
-        self._q = jnp.asarray(q.reshape(shape + (-1,)), jnp.float32)
-        self._v = jnp.asarray(v.reshape(shape + (-1,)), jnp.float32)
-        self._scn = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape))
-                                        for x in self.scn])
+        scn_j = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape)) for x in self.scn])
         self._ground = ((jnp.asarray(T.profiles(self.terrain, self.scn.seed)
                                      .reshape(shape + (-1,)), jnp.float32),)
                         if self.sim.uneven else ())
-        self._rollout = rollout.make_batch_rollout(self.sim, self.duration, regions=True,
-                                                   jit=False, vary=self.vary)
-        self._base_j = {k: jnp.asarray(v, jnp.float32) for k, v in self.base.items()}
+        f32 = lambda x: jnp.asarray(x, jnp.float32)
+        # Everything the program reads but z, as its arguments (not constants baked into it):
+        # problems of one shape share one compiled program, in this process (the_program) and
+        # through the persistent compilation cache in the next.
+        self.data = {"scn": scn_j, "q": f32(q.reshape(shape + (-1,))),
+                     "v": f32(v.reshape(shape + (-1,))),
+                     "base": {k: f32(v) for k, v in self.base.items()},
+                     "x0": f32(self.x0), "scale": f32(self.scale), "lo": f32(self.lo),
+                     "hi": f32(self.hi), "idx": jnp.asarray(self.idx)}
         self.weights = dict(cfg["weights"])
+        self._key = (self.sim, self.duration, self.vary, self.names,
+                     tuple(sorted(self.weights.items())))
         self.steps_per_episode = int(round(self.duration / float(self.sim.m.opt.timestep)))
 
     def full_vector(self, z) -> np.ndarray:
@@ -237,47 +243,67 @@ class Problem:
 
     def params_of(self, z):
         """Parameter dict with leading axes (R, P) for normalised vectors z (R, P, D) (jax)."""
-        idx = jnp.asarray(self.idx)
-        x0, sc = jnp.asarray(self.x0, jnp.float32), jnp.asarray(self.scale, jnp.float32)
-        lo, hi = jnp.asarray(self.lo, jnp.float32), jnp.asarray(self.hi, jnp.float32)
-
-        def one_region(zr, ir):  # (P, D), (D,) -> (P, Dfull)
-            vals = jnp.clip(x0[ir] + zr * sc[ir], lo[ir], hi[ir])
-            return jnp.broadcast_to(x0, (zr.shape[0], x0.size)).at[:, ir].set(vals)
-
-        x = jax.vmap(one_region)(z, idx)
-        out = P.unflatten(jnp, x, self._base_j, self.names)
-        lead = z.shape[:-1]
-        return {k: (v if k in self.names else jnp.broadcast_to(v, lead + np.shape(v)))
-                for k, v in out.items()}
+        return _params_of(self.names, z, self.data)
 
     def sharded_evaluate(self, sharding=None):
         """``jit(evaluate)``, with the population axis of z split over ``sharding``'s devices
         (P must be a multiple of the device count). Results equal one device's up to float
         reassociation: candidates are independent, so nothing is reduced across devices. The
-        scenarios' grounds (uneven terrain) are an argument of the program, not a constant
-        baked into it."""
-        g = self._ground
-        if sharding is None:
-            f = jax.jit(self._evaluate)
-        else:
-            from jax.sharding import NamedSharding, PartitionSpec
-
-            out = NamedSharding(sharding.mesh, PartitionSpec(None, "pop"))
-            rep = NamedSharding(sharding.mesh, PartitionSpec())
-            f = jax.jit(self._evaluate, in_shardings=(sharding, rep), out_shardings=(out, out))
-        return lambda z: f(z, g)
+        scenarios, their grounds (uneven terrain) and the base policy are arguments of the
+        program, not constants baked into it."""
+        f = the_program(*self._key, sharding)
+        data = dict(self.data, ground=self._ground)
+        return lambda z: f(z, data)
 
     def evaluate(self, z):
         """(fitness (R, P), per-term means dict of (R, P)) for z of shape (R, P, D), on device."""
-        return self._evaluate(z, self._ground)
+        return program(*self._key)(z, dict(self.data, ground=self._ground))
 
-    def _evaluate(self, z, ground: tuple):
-        """:meth:`evaluate` on the grounds ``ground`` (``()`` flat, else ``(profiles (R, S',
-        NCOL),)``)."""
-        summary = self._rollout(self.params_of(z), self._scn, self._q, self._v, *ground)
-        t = F.terms(summary, self._scn.speed[:, None, :], self.duration)
-        return F.aggregate(t, self.weights, axis=-1)
+
+def _params_of(names: tuple, z, d: dict) -> dict:
+    """:meth:`Problem.params_of` on the problem's data ``d``."""
+    x0, sc, lo, hi = d["x0"], d["scale"], d["lo"], d["hi"]
+
+    def one_region(zr, ir):  # (P, D), (D,) -> (P, Dfull)
+        vals = jnp.clip(x0[ir] + zr * sc[ir], lo[ir], hi[ir])
+        return jnp.broadcast_to(x0, (zr.shape[0], x0.size)).at[:, ir].set(vals)
+
+    x = jax.vmap(one_region)(z, d["idx"])
+    out = P.unflatten(jnp, x, d["base"], names)
+    lead = z.shape[:-1]
+    return {k: (v if k in names else jnp.broadcast_to(v, lead + np.shape(v)))
+            for k, v in out.items()}
+
+
+@functools.lru_cache(maxsize=32)
+def program(sim: rollout.Sim, duration: float, vary: bool, names: tuple, weights: tuple):
+    """``f(z, data) -> (fitness (R, P), per-term means)`` (not jitted) of every problem with
+    this Sim, episode length, variation switch, tuned names and fitness weights: ``data`` is
+    :attr:`Problem.data` with ``ground`` (``()`` flat, else ``(profiles (R, S', NCOL),)``)."""
+    roll = rollout.make_batch_rollout(sim, duration, regions=True, jit=False, vary=vary)
+    w = dict(weights)
+
+    def f(z, data):
+        scn = data["scn"]
+        summary = roll(_params_of(names, z, data), scn, data["q"], data["v"], *data["ground"])
+        t = F.terms(summary, scn.speed[:, None, :], duration)
+        return F.aggregate(t, w, axis=-1)
+
+    return f
+
+
+@functools.lru_cache(maxsize=32)
+def the_program(sim, duration, vary, names, weights, sharding=None):
+    """:func:`program` jitted, once per process (``sharding``: z's population axis split over
+    its devices, every other argument replicated)."""
+    f = program(sim, duration, vary, names, weights)
+    if sharding is None:
+        return jax.jit(f)
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    out = NamedSharding(sharding.mesh, PartitionSpec(None, "pop"))
+    rep = NamedSharding(sharding.mesh, PartitionSpec())
+    return jax.jit(f, in_shardings=(sharding, rep), out_shardings=(out, out))
 
 
 def default_base() -> dict:
