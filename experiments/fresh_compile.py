@@ -8,7 +8,8 @@ one persistent compilation cache (the first fills it, the next ones load from it
 Each run records its process wall and JAX's own compile events (``jax.monitoring``: tracing,
 lowering to MLIR, XLA backend compile, persistent-cache retrieval and the compile time it saved),
 summed over every program the command compiled; ``compile_s`` is tracing + lowering + backend
-compile + cache retrieval. Writes the runs (and the machine) as JSON.
+compile + cache retrieval. ``--out FILE.json`` holds a list, one record per command (its runs
+and the machine): this command's record is added, or replaces the one of the same command.
 """
 
 from __future__ import annotations
@@ -71,14 +72,16 @@ def main() -> None:
         r = one(cmd, env)
         print(f"run {k + 1}: wall {r['wall_s']} s, compile {r['compile_s']} s", flush=True)
         runs.append(r)
-    out = {"command": ["mjx-walk", *cmd], "runs": runs, "device": host.device_description()}
-    text = json.dumps(out, indent=1) + "\n"
-    if a.out:
-        from mjx_walk.policy_io import atomic_write_text
+    rec = {"command": ["mjx-walk", *cmd], "runs": runs, "device": host.device_description()}
+    if not a.out:
+        print(json.dumps(rec, indent=1))
+        return
+    from mjx_walk.policy_io import atomic_write_text
 
-        atomic_write_text(Path(a.out), text)
-    else:
-        print(text)
+    path = Path(a.out)
+    old = json.loads(path.read_text()) if path.exists() else []
+    recs = [r for r in old if r.get("command") != rec["command"]] + [rec]
+    atomic_write_text(path, json.dumps(recs, indent=1) + "\n")
 
 
 if __name__ == "__main__":

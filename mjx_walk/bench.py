@@ -153,9 +153,7 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
 
         def body(d, k):
             d = d.replace(ctrl=u_all[(i0 + k) % n_rec])
-            # the substeps as the closed loop runs them (rollout.control_step)
-            d = jax.lax.fori_loop(0, episode.CTRL_SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d)
-            return d, None
+            return rollout.substeps(mx, d), None  # as the closed loop runs them
 
         d, _ = jax.lax.scan(body, d, jnp.arange(n))
         return d.qpos

@@ -98,13 +98,18 @@ def control_step(mx: mjx.Model, mc: robot.ModelConsts, p: dict, cs, d: mjx.Data,
     applied = ctrl
     if hist is not None:
         hist, applied = variation.delay(jnp, hist, ctrl, scn.delay_steps)
-    d2 = d.replace(ctrl=applied, xfrc_applied=episode.external_forces(jnp, mc, scn, t))
-    # a loop, not unrolled: one physics step in the program (a CPU compile 35 % shorter)
-    d2 = jax.lax.fori_loop(0, episode.CTRL_SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d2)
+    d2 = substeps(mx, d.replace(ctrl=applied,
+                                xfrc_applied=episode.external_forces(jnp, mc, scn, t)))
     finite = jnp.isfinite(d2.qpos).all() & jnp.isfinite(d2.qvel).all()
     if hist is not None:
         return obs, ctrl, cs2, info, d2, finite, hist
     return obs, ctrl, cs2, info, d2, finite
+
+
+def substeps(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """The ``episode.CTRL_SUBSTEPS`` physics steps of one control period, as a loop, not
+    unrolled: one ``mjx.step`` in the program (a CPU compile 35 % shorter)."""
+    return jax.lax.fori_loop(0, episode.CTRL_SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d)
 
 
 def with_ground(mx: mjx.Model, prof) -> mjx.Model:

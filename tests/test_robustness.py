@@ -398,7 +398,7 @@ def test_es_fitness_sees_each_scenarios_ground(policy):
                            speeds=[1.2], seeds=2, tune=["st_knee"], terrain="kerbs:0.1,4"))
     prob = problem.Problem(cfg, policy)
     assert prob.sim.uneven
-    (g,) = prob._ground
+    (g,) = prob.data["ground"]
     seeds = np.asarray(prob.scn.seed)
     assert g.shape == (1, seeds.size, terrain.NCOL) and len(set(seeds.tolist())) == 2
     k = terrain.parse("kerbs:0.1,4")
@@ -410,8 +410,8 @@ def test_es_fitness_sees_each_scenarios_ground(policy):
     prob = problem.Problem(cfg, policy)
     f = jax.jit(problem.program(*prob._key))  # one program for both grounds
     z = jnp.zeros((1, 2, prob.dim), jnp.float32)
-    kerb, _ = f(z, dict(prob.data, ground=prob._ground))
-    flat, _ = f(z, dict(prob.data, ground=(jnp.zeros_like(prob._ground[0]),)))
+    kerb, _ = f(z, prob.data)
+    flat, _ = f(z, dict(prob.data, ground=(jnp.zeros_like(prob.data["ground"][0]),)))
     assert float(flat[0, 0]) > float(kerb[0, 0]) + 0.1, (float(flat[0, 0]), float(kerb[0, 0]))
     assert f._cache_size() == 1
 

@@ -20,17 +20,6 @@ import optax
 from mjx_walk.optim.problem import Problem, program
 
 
-def objective(prob: Problem) -> Callable:
-    """``f(z) -> fitness`` (scalar) for one normalised vector z (D,) of a one-region problem,
-    jittable."""
-
-    def f(z):
-        fit, _ = prob.evaluate(z[None, None, :])
-        return fit[0, 0]
-
-    return f
-
-
 def _one(key: tuple) -> Callable:
     """``f(z, data) -> fitness`` of one vector z (D,) of a one-region problem (its program)."""
     f = program(*key)
@@ -50,13 +39,9 @@ def _value_and_jacobian(key: tuple) -> Callable:
     return jax.jit(lambda z, data: jax.jacfwd(lambda a: (one(a, data),) * 2, has_aux=True)(z))
 
 
-def _data(prob: Problem) -> dict:
-    return dict(prob.data, ground=prob._ground)
-
-
 def gradient(prob: Problem, z: np.ndarray) -> tuple[float, np.ndarray]:
     """(fitness, d fitness / d z) by forward mode at z."""
-    g, val = _value_and_jacobian(prob._key)(jnp.asarray(z, jnp.float32), _data(prob))
+    g, val = _value_and_jacobian(prob._key)(jnp.asarray(z, jnp.float32), prob.data)
     return float(val), np.asarray(g)
 
 
@@ -64,7 +49,7 @@ def directional(prob: Problem, z: np.ndarray, v: np.ndarray) -> tuple[float, flo
     """(fitness, derivative along v) with one ``jax.jvp`` (one compiled program per problem
     shape: its value at any z comes from the same program)."""
     val, dv = _jvp_program(prob._key)(jnp.asarray(z, jnp.float32),
-                                      jnp.asarray(v, jnp.float32), _data(prob))
+                                      jnp.asarray(v, jnp.float32), prob.data)
     return float(val), float(dv)
 
 
@@ -73,7 +58,7 @@ def refine(prob: Problem, z0: np.ndarray, steps: int = 5, lr: float = 0.02) -> d
 
     Returns ``{"z": best z, "history": [fitness per step], "improved": bool}``.
     """
-    vj, data = _value_and_jacobian(prob._key), _data(prob)
+    vj, data = _value_and_jacobian(prob._key), prob.data
     opt = optax.adam(lr)
     z = jnp.asarray(z0, jnp.float32)
     state = opt.init(z)

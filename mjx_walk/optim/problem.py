@@ -211,14 +211,14 @@ class Problem:
         q, v = self.sim.initial_states(self.scn)
         shape = (self.n_regions, per)
         scn_j = scenario.Scenario(*[jnp.asarray(np.asarray(x).reshape(shape)) for x in self.scn])
-        self._ground = ((jnp.asarray(T.profiles(self.terrain, self.scn.seed)
-                                     .reshape(shape + (-1,)), jnp.float32),)
-                        if self.sim.uneven else ())
+        ground = ((jnp.asarray(T.profiles(self.terrain, self.scn.seed).reshape(shape + (-1,)),
+                               jnp.float32),) if self.sim.uneven else ())
         f32 = lambda x: jnp.asarray(x, jnp.float32)
         # Everything the program reads but z, as its arguments (not constants baked into it):
         # problems of one shape share one compiled program, in this process (the_program) and
-        # through the persistent compilation cache in the next.
-        self.data = {"scn": scn_j, "q": f32(q.reshape(shape + (-1,))),
+        # through the persistent compilation cache in the next. ``ground``: ``()`` on the flat
+        # floor, else ``(profiles (R, S', NCOL),)``.
+        self.data = {"scn": scn_j, "ground": ground, "q": f32(q.reshape(shape + (-1,))),
                      "v": f32(v.reshape(shape + (-1,))),
                      "base": {k: f32(v) for k, v in self.base.items()},
                      "x0": f32(self.x0), "scale": f32(self.scale), "lo": f32(self.lo),
@@ -252,12 +252,11 @@ class Problem:
         scenarios, their grounds (uneven terrain) and the base policy are arguments of the
         program, not constants baked into it."""
         f = the_program(*self._key, sharding)
-        data = dict(self.data, ground=self._ground)
-        return lambda z: f(z, data)
+        return lambda z: f(z, self.data)
 
     def evaluate(self, z):
         """(fitness (R, P), per-term means dict of (R, P)) for z of shape (R, P, D), on device."""
-        return program(*self._key)(z, dict(self.data, ground=self._ground))
+        return program(*self._key)(z, self.data)
 
 
 def _params_of(names: tuple, z, d: dict) -> dict:
@@ -278,8 +277,8 @@ def _params_of(names: tuple, z, d: dict) -> dict:
 @functools.lru_cache(maxsize=32)
 def program(sim: rollout.Sim, duration: float, vary: bool, names: tuple, weights: tuple):
     """``f(z, data) -> (fitness (R, P), per-term means)`` (not jitted) of every problem with
-    this Sim, episode length, variation switch, tuned names and fitness weights: ``data`` is
-    :attr:`Problem.data` with ``ground`` (``()`` flat, else ``(profiles (R, S', NCOL),)``)."""
+    this Sim, episode length, variation switch, tuned names and fitness weights on ``data``,
+    :attr:`Problem.data`."""
     roll = rollout.make_batch_rollout(sim, duration, regions=True, jit=False, vary=vary)
     w = dict(weights)
 
