@@ -8,12 +8,23 @@ from pathlib import Path
 
 
 def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``), e.g. ``"Intel(R) Xeon(R) Processor"``; where
-    that is not readable, what :mod:`platform` says."""
+    """The CPU's model name (``/proc/cpuinfo``) with its x86 family and model numbers, e.g.
+    ``"AMD EPYC (family 26, model 2)"``: a virtual machine's name is often only the vendor's
+    line, and two 2-core machines both called "AMD EPYC" ran the CPU runner at 17x and 39x real
+    time. Where ``/proc/cpuinfo`` is not readable, what :mod:`platform` says."""
     try:
+        info: dict[str, str] = {}
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, val = line.partition(":")
+            key = key.strip()
+            if not key and info:
+                break  # the first processor's block is enough
+            info.setdefault(key, val.strip())
+        if "model name" in info:
+            name = info["model name"]
+            if "cpu family" in info and "model" in info:
+                name += f" (family {info['cpu family']}, model {info['model']})"
+            return name
     except OSError:
         pass
     return platform.processor() or platform.machine()

@@ -165,7 +165,10 @@ def test_playground_default_auto_reset_starts_every_episode_clean(nominal):
 def test_brax_ppo_trains_through_the_playground_wrapper_with_evals(env):
     """``ppo.train(environment=env, wrap_env_fn=wrapper.wrap_for_brax_training)`` as
     Playground's train script calls it, evaluations on: it used to crash at the first
-    evaluation (the step dropped the ``reward`` metric Brax's EvalWrapper adds)."""
+    evaluation (the step dropped the ``reward`` metric Brax's EvalWrapper adds). One evaluation
+    (after training): on jax >= 0.10 Brax's evaluator compiles again for its second call (the
+    state it donates then carries the training state's device mesh), 30 s on a 2-core CPU that
+    tests Brax, not this env."""
     from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as ppo
 
@@ -176,13 +179,13 @@ def test_brax_ppo_trains_through_the_playground_wrapper_with_evals(env):
     _, params, metrics = ppo.train(
         environment=env, wrap_env_fn=wrapper.wrap_for_brax_training,
         num_timesteps=32, episode_length=8, action_repeat=1, num_envs=4, batch_size=4,
-        num_minibatches=1, unroll_length=4, num_updates_per_batch=1, num_evals=2,
+        num_minibatches=1, unroll_length=4, num_updates_per_batch=1, num_evals=1,
         num_eval_envs=4, seed=0,
         network_factory=functools.partial(ppo_networks.make_ppo_networks,
                                           policy_hidden_layer_sizes=(8,),
                                           value_hidden_layer_sizes=(8,)),
         progress_fn=lambda step, m: evals.append(m))
-    assert len(evals) == 2  # the initial and the final evaluation
+    assert len(evals) == 1  # the evaluation after training
     for m in evals:
         assert np.isfinite(float(m["eval/episode_reward"]))
         assert np.isfinite(float(m["eval/episode_reward/alive"]))

@@ -184,21 +184,23 @@ def test_cpu_replay_of_exported_policy_needs_no_jax_and_matches_mjx(cfg, tmp_pat
 
 
 def test_quick_ppo_improves_its_eval_return(tmp_path):
-    """Five segments of the --quick preset (the hand-set policy where it walks much too fast,
-    0.4 and 0.6 m/s at 10 deg downhill): the deterministic evaluation return of the trained
-    policy beats the untrained one (which IS the base policy: its improvement is 0) by 0.05, and
-    the speed error falls. Measured on the 2-core CPU (controller_version 4, with the back
-    step): 3.352 -> 3.500, speed error 0.593 -> 0.540 after 5 segments (after 3 segments
-    3.364 with the back step, 3.437 with ``back_step`` 0: training, not the untrained
-    evaluation, differs between the two)."""
+    """Ten segments of the --quick preset (the hand-set policy where it walks much too fast,
+    0.4 and 0.6 m/s at 10 deg downhill): the deterministic evaluation return of the best
+    trained policy beats the untrained one (which IS the base policy: its improvement is 0) by
+    0.05, and its speed error is 0.02 lower. One training run's curve depends on the CPU's
+    floating-point rounding as much as on its seed (the first segments can make it worse), so
+    the margins are set from several curves: on the 2-core AMD EPYC of CPU family 26, seeds
+    0 / 1 / 2 reached 3.352 -> 3.478 / 3.685 / 3.701 (speed error 0.593 -> 0.551 / 0.451 /
+    0.444) within 10 segments; seed 0 had gained only 0.019 after 5 segments there (on an older
+    AMD EPYC, 3.500 after 5)."""
     c = ppo.default_config(quick=True)
-    c["segments"] = 5
+    c["segments"] = 10
     r = ppo.train_ppo(tmp_path / "run", config=c, seed=0, progress=False)
     rows = r["rows"]
     best = max(rows[1:], key=lambda x: x["eval_return"])
-    assert best["speed_error"] < rows[0]["speed_error"]
-    assert r["fitness_best"] - r["fitness_first"] > 0.05, [
-        (x["iteration"], x["eval_return"], x["walked"]) for x in rows]
+    curve = [(x["iteration"], x["eval_return"], x["speed_error"]) for x in rows]
+    assert r["fitness_best"] - r["fitness_first"] > 0.05, curve
+    assert best["speed_error"] < rows[0]["speed_error"] - 0.02, curve
     assert (tmp_path / "run" / "policy.npz").exists()
     assert (tmp_path / "run" / "config.json").exists()
 
