@@ -181,13 +181,20 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
     return rec
 
 
-def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None) -> dict:
+CPU_RUNNER_REPEATS = 5  # episodes timed, each beside its raw mj_step replay
+
+
+def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None,
+                          repeats: int = CPU_RUNNER_REPEATS) -> dict:
     """The plain-MuJoCo CPU runner (numpy controller), one thread, one episode (1 m/s, level,
     walking start), beside raw ``mj_step`` of the same model on the same trajectory: the
     episode's applied torques and forces replayed open loop (``mj_step_*`` keys), so
     ``physics_fraction`` (raw physics wall / runner wall) shows what the controller, the
     descriptors and the metrics cost on top of the physics. Both on this process's one thread,
-    timed back to back (a loaded machine slows both alike)."""
+    timed back to back ``repeats`` times (a loaded machine slows both alike); the row's walls
+    are the medians, ``realtime_factor_range`` the slowest and fastest episode (one 10 s
+    episode is a third of a second of wall, and its time varies by +-30 % from run to run on a
+    shared 2-core machine)."""
     import mujoco
 
     from mjx_walk import cpu, episode
@@ -196,15 +203,19 @@ def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None) 
     params = P.default_params()
     scn = scenario.make(1.0, 0.0, None, "walking")
     runner.run(params, scn, min(duration, 0.5))  # warm the caches and the imports
-    t0 = time.perf_counter()
-    summary, _, _ = runner.run(params, scn, duration)
-    wall = time.perf_counter() - t0
+    walls, raws = [], []
+    for _ in range(max(int(repeats), 1)):
+        t0 = time.perf_counter()
+        summary, _, _ = runner.run(params, scn, duration)
+        walls.append(time.perf_counter() - t0)
+        raws.append(_mj_step_replay(runner, params, scn, duration))
+    wall, raw_wall = float(np.median(walls)), float(np.median(raws))
     sim_s = float(summary["sim_s"])
     steps = int(round(sim_s / runner.m.opt.timestep))
-    raw_wall = _mj_step_replay(runner, params, scn, duration)
     return {"name": "cpu_runner_one_thread", "batch": 1, "physics_steps": steps,
             "physics_steps_per_s": steps / wall, "wall_s": wall,
-            "realtime_factor": sim_s / wall,
+            "realtime_factor": sim_s / wall, "repeats": len(walls),
+            "realtime_factor_range": [sim_s / max(walls), sim_s / min(walls)],
             "mj_step_wall_s": raw_wall, "mj_step_physics_steps_per_s": steps / raw_wall,
             "mj_step_realtime_factor": sim_s / raw_wall, "physics_fraction": raw_wall / wall,
             "ctrl_substeps": episode.CTRL_SUBSTEPS, "cpu": host.cpu_model(), "threads": 1,
