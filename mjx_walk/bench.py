@@ -136,7 +136,6 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
     open loop: no controller, no descriptors, no metrics."""
     import jax
     import jax.numpy as jnp
-    from mujoco import mjx
 
     from mjx_walk import episode, rollout
 
@@ -149,7 +148,7 @@ def physics_only_throughput(batch: int, duration: float, spec: robot.RobotSpec |
     u_all = jnp.asarray(us, jnp.float32)
 
     def one(q, v, i0):
-        d = mjx.forward(mx, mjx.make_data(mx).replace(qpos=q, qvel=v))
+        d = rollout.start_data(mx, q, v)  # as the closed loop starts
 
         def body(d, k):
             d = d.replace(ctrl=u_all[(i0 + k) % n_rec])

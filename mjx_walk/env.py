@@ -287,12 +287,8 @@ class WalkEnv(Env):
         ``rng`` seeds the episodes that auto-reset after it."""
         rng = jax.random.PRNGKey(0) if rng is None else rng
         scn = as_jax(scn)
-        from mujoco import mjx
-
-        mx = self._mjx_model
-        d = mjx.make_data(mx).replace(qpos=jnp.asarray(qpos0, jnp.float32),
-                                      qvel=jnp.asarray(qvel0, jnp.float32))
-        d = mjx.forward(mx, d)
+        d = rollout.start_data(self._mjx_model, jnp.asarray(qpos0, jnp.float32),
+                               jnp.asarray(qvel0, jnp.float32))
         p = episode.policy_at(jnp, self._base, scn)
         info = {"rng": rng, "p": p, "scn": scn} | self._episode_start(p, scn, d)
         zero = jnp.zeros(())

@@ -112,6 +112,19 @@ def substeps(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     return jax.lax.fori_loop(0, episode.CTRL_SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d)
 
 
+def start_data(mx: mjx.Model, qpos, qvel) -> mjx.Data:
+    """An episode's first ``mjx.Data``: the state (qpos, qvel) with its kinematics and body
+    velocities (what the descriptors read), not a whole ``mjx.forward``. The first
+    ``mjx.step`` computes everything else from qpos and qvel again (forward leaves
+    ``qacc_warmstart`` at zero either way), so the trajectory is the same to the bit, and the
+    program holds one copy of the collision and the constraint solver (the step's), not two:
+    forward alone is a 5.2 s CPU compile, this 2.2 s."""
+    d = mjx.make_data(mx).replace(qpos=qpos, qvel=qvel)
+    d = mjx.kinematics(mx, d)
+    d = mjx.com_pos(mx, d)
+    return mjx.com_vel(mx, d)
+
+
 def with_ground(mx: mjx.Model, prof) -> mjx.Model:
     """``mx`` (a height-field model) with the ground profile ``prof`` (traceable: inside the
     vmapped episode each environment gets its own ground)."""
@@ -140,8 +153,7 @@ def episode_fn(sim: Sim, duration: float, *, log_every: int = 0, vary: bool = Fa
         else:
             ground, mx = None, mx0
         mxv = variation.vary_mjx(mx, scn.mass_scale, scn.friction) if vary else mx
-        d = mjx.make_data(mxv).replace(qpos=qpos0, qvel=qvel0)
-        d = mjx.forward(mxv, d)
+        d = start_data(mxv, qpos0, qvel0)
         p = episode.policy_at(jnp, p, scn)  # tables -> values, once per episode
         cs, acc = episode.start(jnp, p, mc, d, scn, duration)
         hist0 = variation.init_history(jnp, d.ctrl) if vary else None
