@@ -287,8 +287,9 @@ def test_descriptors_same_in_mjx(runner, default_params):
     m, d, mc, _ = _mid_walk_data(runner, default_params, 0.7)
     mujoco.mj_forward(m, d)
     o_np = descriptors.observe(np, mc, d)
-    dx = mjx.forward(mjx.put_model(m), mjx.put_data(m, d))
-    o_j = descriptors.observe(jnp, mc, dx)
+    # one jitted program (op by op, mjx.forward dispatched hundreds of small compiles: 50 s)
+    o_j = jax.jit(lambda mx, dx: descriptors.observe(jnp, mc, mjx.forward(mx, dx)))(
+        mjx.put_model(m), mjx.put_data(m, d))
     for a, b in zip(o_np, o_j, strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=2e-4)
     # CoM velocity from cvel equals the finite difference of the CoM

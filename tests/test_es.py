@@ -186,7 +186,8 @@ def test_export_is_exactly_the_runs_best(tmp_path, default_params, with_base, re
         run = request.getfixturevalue("es_run")[0] / "full"
     else:
         run = tmp_path / "run"
-        cfg = dict(CFG, popsize=4, generations=1, duration=0.5, speeds=[1.0])
+        # the module run's config (its program: the base policy is an argument, not baked in)
+        cfg = dict(CFG, generations=1)
         es.train_es(run, config=copy.deepcopy(cfg), seed=0, progress=False, base=base)
     out = tmp_path / "exported.npz"
     assert cli.main(["export", "--run", str(run), "--out", str(out)]) == 0

@@ -297,7 +297,11 @@ def the_program(sim, duration, vary, names, weights, sharding=None):
     its devices, every other argument replicated)."""
     f = program(sim, duration, vary, names, weights)
     if sharding is None:
-        return jax.jit(f)
+        # Every input on the default device, said explicitly: a resumed run's z is committed
+        # (asked from a restored state) where a fresh run's is not, and the two argument
+        # mappings lowered to two programs (a second 30 s CPU compile, a persistent-cache miss).
+        dev = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        return jax.jit(f, in_shardings=(dev, dev), out_shardings=dev)
     from jax.sharding import NamedSharding, PartitionSpec
 
     out = NamedSharding(sharding.mesh, PartitionSpec(None, "pop"))
