@@ -57,23 +57,23 @@ GROUPS = {
         "test_robustness.py::test_back_step_catches_a_standing_start_nudged_backward",
     ),
 }
-# Rough cost (s on the 2-core CPU, cold cache) of a test or a whole file, to start the units
-# longest first (:func:`_cost`).
+# Rough cost (s on the 2-core CPU, cold cache; measured 2026-12-25) of a test or a whole file,
+# to start the units longest first (:func:`_cost`).
 COST = {
-    "test_ppo.py::test_quick_ppo_improves_its_eval_return": 200,
+    "test_ppo.py::test_quick_ppo_improves_its_eval_return": 190,
     "test_es.py::test_es_improves_fitness": 50,  # the es_run fixture
     "test_es.py::test_kill_and_resume_is_identical": 70,
     "test_es.py::test_es_beats_random_search_at_equal_evaluations": 20,
-    "test_tune.py::test_quick_tune_beats_its_start_on_its_own_validation": 120,
-    "test_env.py::test_brax_ppo_trains_through_the_playground_wrapper_with_evals": 140,
+    "test_tune.py::test_quick_tune_beats_its_start_on_its_own_validation": 70,
+    "test_env.py::test_brax_ppo_trains_through_the_playground_wrapper_with_evals": 110,
     "test_env.py::test_playground_default_auto_reset_starts_every_episode_clean": 45,
     "test_env.py::test_randomization_fn_sets_per_env_model_fields_that_act": 40,
-    "test_es.py::test_regions_tune_their_own_speed_and_combine_exactly": 110,
-    "test_es.py::test_knot_regions_tune_their_own_knot_and_combine_exactly": 100,
-    "test_es.py::test_forward_mode_gradient_matches_finite_differences": 100,
-    "test_sharding.py::test_sharded_population_matches_single_device": 100,
-    "test_ip_rl.py": 100,
-    "test_robustness.py::test_latency_policy_walks_the_combined_variation_over_the_grid": 60,
+    "test_es.py::test_regions_tune_their_own_speed_and_combine_exactly": 45,
+    "test_es.py::test_knot_regions_tune_their_own_knot_and_combine_exactly": 50,
+    "test_es.py::test_forward_mode_gradient_matches_finite_differences": 40,
+    "test_sharding.py::test_sharded_population_matches_single_device": 90,
+    "test_ip_rl.py": 90,
+    "test_robustness.py::test_latency_policy_walks_the_combined_variation_over_the_grid": 80,
     "test_robustness.py::test_mjx_variations_match_cpu": 45,
     "test_robustness.py::test_terrain_mjx_grid_records_it": 40,
     "test_robustness.py::test_terrain_mjx_replay_matches_cpu": 40,
@@ -83,7 +83,7 @@ COST = {
     "test_ppo.py::test_env_step_is_pure_and_jits_once_for_mixed_commands": 55,
     "test_ppo.py::test_zero_residual_reproduces_the_es_rollout": 50,
     "test_ppo.py::test_cpu_replay_of_exported_policy_needs_no_jax_and_matches_mjx": 35,
-    "test_controller.py": 60,
+    "test_controller.py": 40,
     "test_grid_policy.py::test_shipped_policy_60s_same_in_mjx_and_plain_mujoco": 40,
     "test_bench_peers.py::test_brax_walker2d_counts_frame_skip": 30,
     "test_baseline.py": 40,
