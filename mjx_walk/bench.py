@@ -202,12 +202,13 @@ def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None,
     params = P.default_params()
     scn = scenario.make(1.0, 0.0, None, "walking")
     runner.run(params, scn, min(duration, 0.5))  # warm the caches and the imports
+    replay = _mj_step_inputs(runner, params, scn, duration)  # the same trajectory every time
     walls, raws = [], []
     for _ in range(max(int(repeats), 1)):
         t0 = time.perf_counter()
         summary, _, _ = runner.run(params, scn, duration)
         walls.append(time.perf_counter() - t0)
-        raws.append(_mj_step_replay(runner, params, scn, duration))
+        raws.append(_mj_step_replay(runner, *replay))
     wall, raw_wall = float(np.median(walls)), float(np.median(raws))
     sim_s = float(summary["sim_s"])
     steps = int(round(sim_s / runner.m.opt.timestep))
@@ -221,25 +222,34 @@ def cpu_runner_throughput(duration: float, spec: robot.RobotSpec | None = None,
             "mujoco": mujoco.__version__}
 
 
-def _mj_step_replay(runner, params: dict, scn, duration: float) -> float:
-    """Wall time (s) of the episode's physics alone: its applied torques (the runner's trace)
-    and external forces written each control step, ``mj_step`` for each physics step, from the
-    same initial state (the same trajectory, deterministic, so the same contacts)."""
-    import mujoco
-
+def _mj_step_inputs(runner, params: dict, scn, duration: float):
+    """What :func:`_mj_step_replay` replays: the episode's scenario (scalars), its applied
+    torques (the runner's trace) and the external forces of each control step."""
     from mjx_walk import episode
     from mjx_walk.arrays import fnp, scalars
 
     _, _, tr = runner.run(params, scn, duration, trace=True)
-    m, d, mc = runner.m, runner.d, runner.mc
     s = scenario.Scenario(**scalars(scn._asdict()))
-    dt = m.opt.timestep * episode.CTRL_SUBSTEPS
-    forces = [np.array(episode.external_forces(fnp, mc, s, i * dt)) for i in range(len(tr.t))]
+    dt = runner.m.opt.timestep * episode.CTRL_SUBSTEPS
+    forces = [np.array(episode.external_forces(fnp, runner.mc, s, i * dt))
+              for i in range(len(tr.t))]
+    return s, tr.applied, forces
+
+
+def _mj_step_replay(runner, s, applied, forces) -> float:
+    """Wall time (s) of the episode's physics alone (:func:`_mj_step_inputs`): its applied
+    torques and external forces written each control step, ``mj_step`` for each physics step,
+    from the same initial state (the same trajectory, deterministic, so the same contacts)."""
+    import mujoco
+
+    from mjx_walk import episode
+
+    m, d = runner.m, runner.d
     mujoco.mj_resetData(m, d)
     d.qpos[:], d.qvel[:] = episode.initial_state(s, runner.spec)
     mujoco.mj_forward(m, d)
     t0 = time.perf_counter()
-    for u, f in zip(tr.applied, forces, strict=True):
+    for u, f in zip(applied, forces, strict=True):
         d.ctrl[:] = u
         d.xfrc_applied[:] = f
         mujoco.mj_step(m, d, episode.CTRL_SUBSTEPS)

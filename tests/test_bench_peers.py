@@ -153,3 +153,20 @@ def test_bench_plot_draws_each_kind_of_row_against_batch(tmp_path) -> None:
     assert len(lines) == 1 and list(lines[0].get_xdata()) == [4, 8]
     for flag in ("--plot", "--json"):
         assert cli.main(["bench", "--batch", "2", flag, str(tmp_path)]) == 2
+
+
+def test_cpu_runner_row_is_the_median_of_its_episodes_beside_raw_mj_step():
+    """`bench --cpu-runner`'s row (no JAX): the walls are the medians of `repeats` episodes,
+    the range spans them, and the raw `mj_step` replay of the same trajectory is a fraction of
+    the runner's wall (the controller costs something on top of the physics)."""
+    from mjx_walk import bench
+
+    r = bench.cpu_runner_throughput(1.0, repeats=3)
+    assert r["repeats"] == 3 and r["physics_steps"] == 500  # 1 s of 2 ms steps, no fall
+    lo, hi = r["realtime_factor_range"]
+    assert lo <= r["realtime_factor"] <= hi
+    assert r["realtime_factor"] == pytest.approx(1.0 / r["wall_s"])
+    assert 0.0 < r["physics_fraction"] < 1.0
+    assert r["mj_step_realtime_factor"] > r["realtime_factor"]
+    info = open("/proc/cpuinfo").read() if os.path.exists("/proc/cpuinfo") else ""
+    assert ("family" in r["cpu"]) == ("cpu family" in info)  # x86: the family is named
